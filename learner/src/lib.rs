@@ -1,0 +1,27 @@
+//! The learner: assembles batches from live actors, runs the libtorch updates, broadcasts weights,
+//! checkpoints and writes metrics (SPEC §3, §5).
+
+use std::path::PathBuf;
+
+use shared::ConfigArgs;
+
+/// Options of `learner run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Run directory: resolved config, metrics, checkpoints.
+    #[arg(long, value_name = "DIR", default_value = "runs/default")]
+    pub run_dir: PathBuf,
+    /// Resume from the newest checkpoint in the run directory (weights, optimiser, policy_version).
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// Entry point of `learner run`, callable in-process by tests.
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    let config = args.config.load()?;
+    config.write_resolved(&args.run_dir)?;
+    tracing::info!(profile = %config.profile, variant = %config.model.variant, "learner starting");
+    anyhow::bail!("the learner loop is not built yet (issue 5); config {} is valid", args.config.config.display())
+}

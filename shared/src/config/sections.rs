@@ -1,0 +1,320 @@
+//! The sections of a `Config`. Defaults are the paper's numbers (SPEC §2–§5, the supplement); where
+//! the paper is silent the default is ours and the comment says why.
+
+use serde::{Deserialize, Serialize};
+
+/// The five agents of the paper (SPEC §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+pub enum Variant {
+    /// Inverse-dynamics world model, self-model policy.
+    #[default]
+    #[serde(rename = "ID-SP")]
+    IdSp,
+    /// Latent-future world model (ID as auxiliary), self-model policy.
+    #[serde(rename = "LF-SP")]
+    LfSp,
+    /// Inverse dynamics, random policy.
+    #[serde(rename = "ID-RP")]
+    IdRp,
+    /// Inverse dynamics with the WM encoder frozen at its random init, self-model policy.
+    #[serde(rename = "IDRW-SP")]
+    IdrwSp,
+    /// Frozen random WM encoder, random policy.
+    #[serde(rename = "IDRW-RP")]
+    IdrwRp,
+}
+
+impl Variant {
+    pub const ALL: [Variant; 5] =
+        [Variant::IdSp, Variant::LfSp, Variant::IdRp, Variant::IdrwSp, Variant::IdrwRp];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::IdSp => "ID-SP",
+            Variant::LfSp => "LF-SP",
+            Variant::IdRp => "ID-RP",
+            Variant::IdrwSp => "IDRW-SP",
+            Variant::IdrwRp => "IDRW-RP",
+        }
+    }
+    /// The self-model chooses actions (otherwise the policy is uniform random).
+    pub fn uses_self_model_policy(self) -> bool {
+        matches!(self, Variant::IdSp | Variant::LfSp | Variant::IdrwSp)
+    }
+    /// The world model has a latent-future head whose loss the self-model predicts.
+    pub fn has_latent_future(self) -> bool {
+        self == Variant::LfSp
+    }
+    /// The WM encoder stays at its random initialisation; only its heads learn.
+    pub fn frozen_encoder(self) -> bool {
+        matches!(self, Variant::IdrwSp | Variant::IdrwRp)
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Variant {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Variant::ALL
+            .into_iter()
+            .find(|v| v.name().eq_ignore_ascii_case(s))
+            .ok_or_else(|| format!("unknown variant `{s}`; expected one of ID-SP, LF-SP, ID-RP, IDRW-SP, IDRW-RP"))
+    }
+}
+
+/// The simulated room, the agent and its camera (SPEC §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlayroomConfig {
+    /// Side of the square room in metres (paper: 10; the supplement's small room: 5).
+    pub room_size: f32,
+    /// Wall height in metres (ours: tall enough to fill the top of the view near a wall).
+    pub wall_height: f32,
+    /// Objects in the room, and object slots in the action (1 or 2).
+    pub n_objects: usize,
+    /// Rendered frame height and width in pixels (paper code: 128×170).
+    pub image_height: u32,
+    pub image_width: u32,
+    /// Agent sphere radius in metres (ours).
+    pub agent_radius: f32,
+    /// Camera pitch, degrees; negative looks down so objects near the agent are in view (ours).
+    pub camera_pitch_deg: f32,
+    /// Vertical field of view, degrees (ours).
+    pub camera_fov_deg: f32,
+    /// Full-scale forward speed, m/s (ours: a full step visibly changes even a 64×64 view).
+    pub v_max: f32,
+    /// Full-scale yaw rate, degrees per second (ours).
+    pub omega_max_deg: f32,
+    /// Full-scale force per axis on an object, newtons (ours: a full push moves 1 kg about a metre).
+    pub f_max: f32,
+    /// Full-scale torque per axis on an object, newton-metres (ours: a visible spin in one step).
+    pub tau_max: f32,
+    /// Interaction distance δ in metres: objects farther away are never actionable (paper: 2).
+    pub delta: f32,
+    /// Visible pixels an object needs to count as in view (ours).
+    pub min_visible_pixels: u32,
+    /// Simulated seconds per env step (ours: 0.1 s) ...
+    pub step_seconds: f32,
+    /// ... integrated in this many physics substeps (ours: 6, i.e. 1/60 s).
+    pub substeps: u32,
+    /// Scene length bounds in steps; each scene draws its length uniformly from [min, max) (paper).
+    pub scene_length_min: u64,
+    pub scene_length_max: u64,
+    /// Give actor k the fixed shape k mod 16 at every reset (the per-shape experiment).
+    pub fixed_shape_per_actor: bool,
+}
+
+impl Default for PlayroomConfig {
+    fn default() -> Self {
+        PlayroomConfig {
+            room_size: 10.0,
+            wall_height: 3.0,
+            n_objects: 1,
+            image_height: 128,
+            image_width: 170,
+            agent_radius: 0.3,
+            camera_pitch_deg: -20.0,
+            camera_fov_deg: 60.0,
+            v_max: 2.0,
+            omega_max_deg: 180.0,
+            f_max: 30.0,
+            tau_max: 1.0,
+            delta: 2.0,
+            min_visible_pixels: 4,
+            step_seconds: 0.1,
+            substeps: 6,
+            scene_length_min: 1 << 13,
+            scene_length_max: 1 << 15,
+            fixed_shape_per_actor: false,
+        }
+    }
+}
+
+/// Network sizes and the variant (SPEC §3, §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    /// Which of the five agents to train.
+    pub variant: Variant,
+    /// Output channels of each conv layer of an encoder, one entry per layer (paper: 12 layers,
+    /// a 2-stride max-pool after every other one).
+    pub encoder_channels: Vec<i64>,
+    /// Width of the encoder's fully connected output (ours).
+    pub latent_dim: i64,
+    /// Hidden width of the ID world model's 2-layer MLP (ours).
+    pub id_hidden: i64,
+    /// Hidden width of the LF world model's MLP (ours).
+    pub lf_hidden: i64,
+    /// Hidden width of the self-model's shared (action-free) MLP and of its action MLP (ours).
+    pub sm_hidden: i64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        let mut channels = vec![32; 4];
+        channels.extend([64; 4]);
+        channels.extend([96; 4]);
+        ModelConfig {
+            variant: Variant::IdSp,
+            encoder_channels: channels,
+            latent_dim: 256,
+            id_hidden: 256,
+            lf_hidden: 256,
+            sm_hidden: 256,
+        }
+    }
+}
+
+/// How an actor chooses actions (SPEC §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// Candidate actions sampled per decision, K (paper: 1000).
+    pub candidates: usize,
+    /// Self-model horizon T: heads predicting the loss bins of the next T steps (paper: 5 or 40).
+    pub horizon: usize,
+    /// Boltzmann inverse temperature β (ours: start at 1 and tune).
+    pub beta: f64,
+    /// Loss-bin thresholds C, strictly increasing (paper 1-object ID-SP: {0.28}).
+    pub loss_bins: Vec<f64>,
+    /// Device for the actor's inference copies: `cpu`, `cuda` or `cuda:N`.
+    pub device: String,
+    /// libtorch intra-op threads per actor (ours: 1, one core per actor process).
+    pub threads: usize,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        PolicyConfig {
+            candidates: 1000,
+            horizon: 5,
+            beta: 1.0,
+            loss_bins: vec![0.28],
+            device: "cpu".into(),
+            threads: 1,
+        }
+    }
+}
+
+/// The learner's loop (SPEC §3, §5; supplement "Training details").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainingConfig {
+    /// Actor processes feeding the learner, N_e (paper: 16). `launch.sh --actors N` sets it.
+    pub actors: usize,
+    /// Slices per update (paper: 32, two from each of 16 actors).
+    pub batch_size: usize,
+    /// Env steps an actor takes between contributions (paper: 3).
+    pub gather_per_batch: usize,
+    /// Steps held in each actor's history (paper: 250).
+    pub history_len: usize,
+    /// Adam learning rate (paper: 1e-4).
+    pub learning_rate: f64,
+    /// Element-wise gradient clip (authors' code: ±1).
+    pub grad_clip: f64,
+    /// Updates between atomic checkpoints (ours).
+    pub checkpoint_every: u64,
+    /// Updates between weight broadcasts (ours: every update, so policy lag stays small).
+    pub broadcast_every: u64,
+    /// Stop after this many updates; absent means run until stopped.
+    pub max_updates: Option<u64>,
+    /// Base seed; actor k uses seed + k.
+    pub seed: u64,
+    /// Device for the learner's models: `cpu`, `cuda` or `cuda:N`.
+    pub device: String,
+    /// libtorch intra-op threads for the learner.
+    pub threads: usize,
+}
+
+impl Default for TrainingConfig {
+    fn default() -> Self {
+        TrainingConfig {
+            actors: 16,
+            batch_size: 32,
+            gather_per_batch: 3,
+            history_len: 250,
+            learning_rate: 1e-4,
+            grad_clip: 1.0,
+            checkpoint_every: 1000,
+            broadcast_every: 1,
+            max_updates: None,
+            seed: 0,
+            device: "cpu".into(),
+            threads: 1,
+        }
+    }
+}
+
+/// iceoryx2 services between actors and the learner (SPEC §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransportConfig {
+    /// Prefix of every service name, so two runs on one machine can coexist.
+    pub service_prefix: String,
+    /// Contributions an actor may have published and not yet consumed (ours: 2 keeps the paper's
+    /// 48 env steps per update at 16 actors while hiding one update of latency).
+    pub max_in_flight: usize,
+    /// Capacity of the services in actor processes; restarts need headroom above `training.actors`.
+    pub max_actors: usize,
+    /// How often the learner looks for dead actor processes, milliseconds.
+    pub dead_node_check_ms: u64,
+}
+
+impl Default for TransportConfig {
+    fn default() -> Self {
+        TransportConfig {
+            service_prefix: "playroom".into(),
+            max_in_flight: 2,
+            max_actors: 64,
+            dead_node_check_ms: 1000,
+        }
+    }
+}
+
+/// Validation sets, transfer probes and reports (SPEC §7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationConfig {
+    /// Updates between evaluations on the ID validation sets (paper: 1000).
+    pub validate_every: u64,
+    /// Examples in the easy and hard ID validation sets (paper: 4800 each).
+    pub val_easy: usize,
+    pub val_hard: usize,
+    /// Transfer-set splits (paper: 16000 / 8000 / 8000).
+    pub transfer_train: usize,
+    pub transfer_val: usize,
+    pub transfer_test: usize,
+    /// Where datasets are written and read.
+    pub dataset_dir: String,
+    /// Conv feature maps are average-pooled to at most this side before probing (SPEC §7 allows it).
+    pub probe_pool: usize,
+    /// Elastic-net penalty strengths tried on the validation split, increasing.
+    pub probe_alphas: Vec<f64>,
+    /// Elastic-net L1 ratio.
+    pub probe_l1_ratio: f64,
+    /// Seed of the dataset generators.
+    pub dataset_seed: u64,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        EvaluationConfig {
+            validate_every: 1000,
+            val_easy: 4800,
+            val_hard: 4800,
+            transfer_train: 16000,
+            transfer_val: 8000,
+            transfer_test: 8000,
+            dataset_dir: "data".into(),
+            probe_pool: 4,
+            probe_alphas: vec![1e-4, 1e-3, 1e-2, 1e-1],
+            probe_l1_ratio: 0.5,
+            dataset_seed: 12345,
+        }
+    }
+}

@@ -1,0 +1,162 @@
+use super::*;
+
+fn profile(name: &str) -> String {
+    let path = format!("{}/../configs/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn load(text: &str, sets: &[&str]) -> Result<Config, ConfigError> {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Config::from_toml_str(text, "test.toml", &sets)
+}
+
+/// The error message of a load that must fail.
+fn error(text: &str, sets: &[&str]) -> String {
+    match load(text, sets) {
+        Ok(_) => panic!("expected {sets:?} to be refused"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn shipped_profiles_parse_and_validate() {
+    for name in ["cpu", "paper", "smoke"] {
+        let c = load(&profile(name), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(c.profile, name);
+        assert_eq!(c.model.encoder_channels.len(), 12, "{name}: the paper's encoder has 12 conv layers");
+    }
+    let cpu = load(&profile("cpu"), &[]).unwrap();
+    assert_eq!((cpu.playroom.image_height, cpu.playroom.image_width), (64, 64));
+    assert_eq!(cpu.playroom.room_size, 5.0);
+    assert_eq!(cpu.training.actors, 16);
+    assert_eq!(cpu.slices_per_actor(), 2);
+    assert_eq!(cpu.action_dim(), 8);
+}
+
+#[test]
+fn missing_fields_take_the_papers_defaults() {
+    let c = load("profile = \"bare\"", &[]).unwrap();
+    assert_eq!(c.training.batch_size, 32);
+    assert_eq!(c.training.learning_rate, 1e-4);
+    assert_eq!(c.training.gather_per_batch, 3);
+    assert_eq!(c.training.history_len, 250);
+    assert_eq!(c.policy.candidates, 1000);
+    assert_eq!(c.playroom.delta, 2.0);
+    assert_eq!(c.policy.loss_bins, vec![0.28]);
+}
+
+#[test]
+fn unknown_fields_are_refused_by_name() {
+    let msg = error("[policy]\nbetta = 2.0", &[]);
+    assert!(msg.contains("betta"), "{msg}");
+    let msg = error("[polcy]\nbeta = 2.0", &[]);
+    assert!(msg.contains("polcy"), "{msg}");
+}
+
+#[test]
+fn wrong_types_name_the_field() {
+    let msg = error("[policy]\nhorizon = \"five\"", &[]);
+    assert!(msg.contains("horizon"), "{msg}");
+}
+
+#[test]
+fn unknown_variant_is_refused() {
+    let msg = error("[model]\nvariant = \"XX-SP\"", &[]);
+    assert!(msg.contains("XX-SP") || msg.contains("variant"), "{msg}");
+}
+
+#[test]
+fn overrides_apply_in_order_and_parse_toml_values() {
+    let c = load(
+        &profile("cpu"),
+        &["policy.beta=2.5", "policy.loss_bins=[0.1, 0.2]", "model.variant=LF-SP", "policy.beta=3"],
+    )
+    .unwrap();
+    assert_eq!(c.policy.beta, 3.0);
+    assert_eq!(c.policy.loss_bins, vec![0.1, 0.2]);
+    assert_eq!(c.model.variant, Variant::LfSp);
+    let c = load(&profile("cpu"), &["training.max_updates=7", "playroom.fixed_shape_per_actor=true"]).unwrap();
+    assert_eq!(c.training.max_updates, Some(7));
+    assert!(c.playroom.fixed_shape_per_actor);
+}
+
+#[test]
+fn bad_overrides_are_refused_with_the_assignment() {
+    let msg = error(&profile("cpu"), &["policy.beta"]);
+    assert!(msg.contains("--set policy.beta") && msg.contains("section.key=value"), "{msg}");
+    let msg = error(&profile("cpu"), &["policy.bta=1"]);
+    assert!(msg.contains("bta"), "{msg}");
+    let msg = error(&profile("cpu"), &["policy=1"]);
+    assert!(msg.contains("section"), "{msg}");
+    let msg = error(&profile("cpu"), &["policy..beta=1"]);
+    assert!(msg.contains("dotted"), "{msg}");
+    let msg = error(&profile("cpu"), &["policy.beta.x=1"]);
+    assert!(msg.contains("not a section"), "{msg}");
+}
+
+/// Each validation rule, with the field it names and the rule it states.
+#[test]
+fn validation_rules_name_field_and_rule() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("training.batch_size=30", "training.batch_size", "divisible by training.actors (16)"),
+        ("policy.horizon=0", "policy.horizon", "T must be at least 1"),
+        ("policy.loss_bins=[0.44, 0.28]", "policy.loss_bins", "strictly increasing"),
+        ("policy.loss_bins=[0.28, 0.28]", "policy.loss_bins", "strictly increasing"),
+        ("policy.loss_bins=[]", "policy.loss_bins", "at least one threshold"),
+        ("policy.loss_bins=[-0.1]", "policy.loss_bins", "finite loss"),
+        ("policy.beta=-1.0", "policy.beta", "≥ 0"),
+        ("policy.beta=nan", "policy.beta", "finite"),
+        ("policy.candidates=0", "policy.candidates", "at least 1"),
+        ("policy.device=\"tpu\"", "policy.device", "`cpu`, `cuda` or `cuda:N`"),
+        ("training.device=\"cuda:x\"", "training.device", "`cpu`, `cuda` or `cuda:N`"),
+        ("policy.threads=0", "policy.threads", "at least 1"),
+        ("playroom.n_objects=3", "playroom.n_objects", "1 or 2"),
+        ("playroom.room_size=0.0", "playroom.room_size", "positive"),
+        ("playroom.room_size=1.0", "playroom.room_size", "4 × playroom.agent_radius"),
+        ("playroom.image_height=4", "playroom.image_height", "at least 8"),
+        ("playroom.camera_fov_deg=180.0", "playroom.camera_fov_deg", "(0, 170)"),
+        ("playroom.camera_pitch_deg=-90.0", "playroom.camera_pitch_deg", "(-89, 89)"),
+        ("playroom.delta=0.0", "playroom.delta", "positive"),
+        ("playroom.substeps=0", "playroom.substeps", "at least 1"),
+        ("playroom.scene_length_max=8192", "playroom.scene_length_min", "below playroom.scene_length_max"),
+        ("playroom.scene_length_min=5", "playroom.scene_length_min", "slice window"),
+        ("model.encoder_channels=[16, 16, 16]", "model.encoder_channels", "even number"),
+        ("model.encoder_channels=[16, 0]", "model.encoder_channels", "entry 1 must be positive"),
+        ("model.latent_dim=0", "model.latent_dim", "at least 1"),
+        ("training.actors=0", "training.actors", "at least 1"),
+        ("training.history_len=6", "training.history_len", "slice window"),
+        ("training.learning_rate=0.0", "training.learning_rate", "positive"),
+        ("training.grad_clip=-1.0", "training.grad_clip", "positive"),
+        ("training.max_updates=0", "training.max_updates", "at least 1"),
+        ("transport.service_prefix=\"a b\"", "transport.service_prefix", "ASCII"),
+        ("transport.max_actors=8", "transport.max_actors", "at least training.actors"),
+        ("transport.max_in_flight=0", "transport.max_in_flight", "at least 1"),
+        ("evaluation.probe_alphas=[0.1, 0.01]", "evaluation.probe_alphas", "strictly increasing"),
+        ("evaluation.probe_l1_ratio=1.5", "evaluation.probe_l1_ratio", "[0, 1]"),
+        ("evaluation.val_hard=0", "evaluation.val_hard", "at least 1"),
+    ];
+    let cpu = profile("cpu");
+    for (set, field, rule) in cases {
+        let msg = error(&cpu, &[set]);
+        assert!(
+            msg.starts_with(&format!("invalid config: {field}: ")) && msg.contains(rule),
+            "--set {set}: expected field `{field}` and rule `{rule}`, got: {msg}"
+        );
+    }
+}
+
+#[test]
+fn resolved_config_round_trips_through_the_run_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = load(&profile("smoke"), &["policy.beta=4.0"]).unwrap();
+    let path = c.write_resolved(&dir.path().join("run")).unwrap();
+    let back = Config::load(&path, &[]).unwrap();
+    assert_eq!(back, c);
+    assert_eq!(back.policy.beta, 4.0);
+}
+
+#[test]
+fn missing_file_names_the_path() {
+    let err = Config::load(std::path::Path::new("/nonexistent/x.toml"), &[]).unwrap_err();
+    assert!(err.to_string().contains("/nonexistent/x.toml"), "{err}");
+}

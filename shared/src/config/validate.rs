@@ -1,0 +1,177 @@
+//! Consistency rules checked before anything starts. Each failure names the field and the rule.
+
+use super::{Config, ConfigError};
+
+type Check = Result<(), ConfigError>;
+
+fn rule(ok: bool, field: &str, rule: impl FnOnce() -> String) -> Check {
+    if ok { Ok(()) } else { Err(ConfigError::invalid(field, rule())) }
+}
+
+fn positive(value: f64, field: &str) -> Check {
+    rule(value.is_finite() && value > 0.0, field, || format!("must be a positive number, got {value}"))
+}
+
+fn at_least(value: u64, min: u64, field: &str) -> Check {
+    rule(value >= min, field, || format!("must be at least {min}, got {value}"))
+}
+
+fn device(value: &str, field: &str) -> Check {
+    let ok = value == "cpu"
+        || value == "cuda"
+        || value.strip_prefix("cuda:").is_some_and(|n| n.parse::<usize>().is_ok());
+    rule(ok, field, || format!("must be `cpu`, `cuda` or `cuda:N`, got `{value}`"))
+}
+
+fn increasing(values: &[f64], field: &str) -> Check {
+    for (i, w) in values.windows(2).enumerate() {
+        rule(w[0] < w[1], field, || {
+            format!("must be strictly increasing, but entry {} ({}) is not below entry {} ({})", i, w[0], i + 1, w[1])
+        })?;
+    }
+    Ok(())
+}
+
+/// Check every rule; the first broken one is returned.
+pub fn validate(c: &Config) -> Check {
+    playroom(c)?;
+    model(c)?;
+    policy(c)?;
+    training(c)?;
+    transport(c)?;
+    evaluation(c)
+}
+
+fn playroom(c: &Config) -> Check {
+    let p = &c.playroom;
+    rule(matches!(p.n_objects, 1 | 2), "playroom.n_objects", || format!("must be 1 or 2, got {}", p.n_objects))?;
+    positive(p.room_size.into(), "playroom.room_size")?;
+    positive(p.wall_height.into(), "playroom.wall_height")?;
+    positive(p.agent_radius.into(), "playroom.agent_radius")?;
+    rule(p.room_size > 4.0 * p.agent_radius, "playroom.room_size", || {
+        format!("must exceed 4 × playroom.agent_radius ({}), got {}", 4.0 * p.agent_radius, p.room_size)
+    })?;
+    at_least(p.image_height.into(), 8, "playroom.image_height")?;
+    at_least(p.image_width.into(), 8, "playroom.image_width")?;
+    rule(p.camera_fov_deg > 0.0 && p.camera_fov_deg < 170.0, "playroom.camera_fov_deg", || {
+        format!("must lie in (0, 170) degrees, got {}", p.camera_fov_deg)
+    })?;
+    rule(p.camera_pitch_deg.abs() < 89.0, "playroom.camera_pitch_deg", || {
+        format!("must lie in (-89, 89) degrees, got {}", p.camera_pitch_deg)
+    })?;
+    positive(p.v_max.into(), "playroom.v_max")?;
+    positive(p.omega_max_deg.into(), "playroom.omega_max_deg")?;
+    positive(p.f_max.into(), "playroom.f_max")?;
+    positive(p.tau_max.into(), "playroom.tau_max")?;
+    positive(p.delta.into(), "playroom.delta")?;
+    at_least(p.min_visible_pixels.into(), 1, "playroom.min_visible_pixels")?;
+    positive(p.step_seconds.into(), "playroom.step_seconds")?;
+    at_least(p.substeps.into(), 1, "playroom.substeps")?;
+    rule(p.scene_length_min < p.scene_length_max, "playroom.scene_length_min", || {
+        format!(
+            "must be below playroom.scene_length_max ({}), got {}",
+            p.scene_length_max, p.scene_length_min
+        )
+    })?;
+    // A scene must hold at least one whole slice window, or no slice can ever be cut from it.
+    let window = (c.policy.horizon + 2) as u64;
+    rule(p.scene_length_min > window, "playroom.scene_length_min", || {
+        format!("must exceed the slice window policy.horizon + 2 = {window}, got {}", p.scene_length_min)
+    })
+}
+
+fn model(c: &Config) -> Check {
+    let m = &c.model;
+    let n = m.encoder_channels.len();
+    rule(n >= 2 && n % 2 == 0, "model.encoder_channels", || {
+        format!("must list an even number (≥ 2) of conv layers, one channel count each (paper: 12), got {n}")
+    })?;
+    for (i, &ch) in m.encoder_channels.iter().enumerate() {
+        rule(ch > 0, "model.encoder_channels", || format!("entry {i} must be positive, got {ch}"))?;
+    }
+    at_least(m.latent_dim.max(0) as u64, 1, "model.latent_dim")?;
+    at_least(m.id_hidden.max(0) as u64, 1, "model.id_hidden")?;
+    at_least(m.lf_hidden.max(0) as u64, 1, "model.lf_hidden")?;
+    at_least(m.sm_hidden.max(0) as u64, 1, "model.sm_hidden")
+}
+
+fn policy(c: &Config) -> Check {
+    let p = &c.policy;
+    at_least(p.candidates as u64, 1, "policy.candidates")?;
+    rule(p.horizon >= 1, "policy.horizon", || format!("T must be at least 1, got {}", p.horizon))?;
+    rule(p.beta.is_finite() && p.beta >= 0.0, "policy.beta", || {
+        format!("must be a finite number ≥ 0, got {}", p.beta)
+    })?;
+    rule(!p.loss_bins.is_empty(), "policy.loss_bins", || "must hold at least one threshold".into())?;
+    for (i, &b) in p.loss_bins.iter().enumerate() {
+        rule(b.is_finite() && b >= 0.0, "policy.loss_bins", || {
+            format!("entry {i} must be a finite loss ≥ 0, got {b}")
+        })?;
+    }
+    increasing(&p.loss_bins, "policy.loss_bins")?;
+    device(&p.device, "policy.device")?;
+    at_least(p.threads as u64, 1, "policy.threads")
+}
+
+fn training(c: &Config) -> Check {
+    let t = &c.training;
+    at_least(t.actors as u64, 1, "training.actors")?;
+    at_least(t.batch_size as u64, 1, "training.batch_size")?;
+    rule(t.batch_size % t.actors == 0, "training.batch_size", || {
+        format!(
+            "must be divisible by training.actors ({}) so every actor contributes equally, got {}",
+            t.actors, t.batch_size
+        )
+    })?;
+    at_least(t.gather_per_batch as u64, 1, "training.gather_per_batch")?;
+    let window = c.policy.horizon + 2;
+    rule(t.history_len > window, "training.history_len", || {
+        format!("must exceed the slice window policy.horizon + 2 = {window}, got {}", t.history_len)
+    })?;
+    positive(t.learning_rate, "training.learning_rate")?;
+    positive(t.grad_clip, "training.grad_clip")?;
+    at_least(t.checkpoint_every, 1, "training.checkpoint_every")?;
+    at_least(t.broadcast_every, 1, "training.broadcast_every")?;
+    if let Some(u) = t.max_updates {
+        at_least(u, 1, "training.max_updates")?;
+    }
+    device(&t.device, "training.device")?;
+    at_least(t.threads as u64, 1, "training.threads")
+}
+
+fn transport(c: &Config) -> Check {
+    let t = &c.transport;
+    let name_ok = !t.service_prefix.is_empty()
+        && t.service_prefix.chars().all(|ch| ch.is_ascii_alphanumeric() || "-_/".contains(ch));
+    rule(name_ok, "transport.service_prefix", || {
+        format!("must be non-empty ASCII letters, digits, '-', '_' or '/', got `{}`", t.service_prefix)
+    })?;
+    at_least(t.max_in_flight as u64, 1, "transport.max_in_flight")?;
+    rule(t.max_actors >= c.training.actors, "transport.max_actors", || {
+        format!("must be at least training.actors ({}), got {}", c.training.actors, t.max_actors)
+    })?;
+    at_least(t.dead_node_check_ms, 10, "transport.dead_node_check_ms")
+}
+
+fn evaluation(c: &Config) -> Check {
+    let e = &c.evaluation;
+    at_least(e.validate_every, 1, "evaluation.validate_every")?;
+    for (v, f) in [
+        (e.val_easy, "evaluation.val_easy"),
+        (e.val_hard, "evaluation.val_hard"),
+        (e.transfer_train, "evaluation.transfer_train"),
+        (e.transfer_val, "evaluation.transfer_val"),
+        (e.transfer_test, "evaluation.transfer_test"),
+        (e.probe_pool, "evaluation.probe_pool"),
+    ] {
+        at_least(v as u64, 1, f)?;
+    }
+    rule(!e.probe_alphas.is_empty(), "evaluation.probe_alphas", || "must hold at least one value".into())?;
+    for (i, &a) in e.probe_alphas.iter().enumerate() {
+        rule(a.is_finite() && a > 0.0, "evaluation.probe_alphas", || format!("entry {i} must be positive, got {a}"))?;
+    }
+    increasing(&e.probe_alphas, "evaluation.probe_alphas")?;
+    rule((0.0..=1.0).contains(&e.probe_l1_ratio), "evaluation.probe_l1_ratio", || {
+        format!("must lie in [0, 1], got {}", e.probe_l1_ratio)
+    })
+}

@@ -1,0 +1,22 @@
+//! What the actor and learner processes share: the configuration, the wire format and transport,
+//! the models (world model, self-model, policy) and their weights.
+
+pub mod config;
+pub mod ground_truth;
+pub mod logging;
+
+pub use config::{Config, ConfigArgs, ConfigError, Variant};
+pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS};
+
+/// Map a binary's result to its exit status: 0 on success, 2 for a configuration error (like a bad
+/// flag), 1 for anything else. The error and its context chain are logged first.
+pub fn exit_code(result: anyhow::Result<()>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            let config_error = err.chain().any(|e| e.downcast_ref::<ConfigError>().is_some());
+            std::process::ExitCode::from(if config_error { ConfigError::EXIT_CODE as u8 } else { 1 })
+        }
+    }
+}
