@@ -1,7 +1,11 @@
 //! The actor: a rapier3d playroom rendered by wgpu, the self-model policy in tch, and the loop that
 //! feeds history slices to the learner (SPEC §2, §4, §5).
 
-use std::path::PathBuf;
+pub mod actor_loop;
+pub mod history;
+pub mod playroom;
+pub mod render;
+pub mod tools;
 
 use shared::ConfigArgs;
 
@@ -13,14 +17,24 @@ pub struct RunArgs {
     /// This actor's index, 0-based; seeds its playroom (training.seed + id) and names it to the learner.
     #[arg(long, default_value_t = 0)]
     pub id: u32,
-    /// Run directory shared with the learner (logs, resolved config).
-    #[arg(long, value_name = "DIR", default_value = "runs/default")]
-    pub run_dir: PathBuf,
+    /// Stop after this many env steps (default: run until SIGTERM or Ctrl-C).
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<u64>,
 }
 
 /// Entry point of `actor run`, callable in-process by tests.
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let config = args.config.load()?;
+    if args.id as usize >= config.transport.max_actors {
+        return Err(shared::ConfigError::Invalid {
+            field: "--id".into(),
+            rule: format!("must be below transport.max_actors ({}), got {}", config.transport.max_actors, args.id),
+        }
+        .into());
+    }
     tracing::info!(id = args.id, profile = %config.profile, variant = %config.model.variant, "actor starting");
-    anyhow::bail!("the actor loop is not built yet (issue 5); config {} is valid", args.config.config.display())
+    let mut actor = actor_loop::ActorLoop::new(config, args.id)?;
+    actor.run(args.max_steps)?;
+    tracing::info!(id = args.id, env_steps = actor.stats.env_steps, contributions = actor.stats.contributions, "actor stopped");
+    Ok(())
 }

@@ -16,6 +16,12 @@ struct Cli {
 enum Command {
     /// Act in one playroom and feed history slices to the learner over iceoryx2 (SPEC §5).
     Run(actor::RunArgs),
+    /// Run a random policy for a few steps; write the frames as PNGs and the ground truth as JSON.
+    Snapshot(actor::tools::snapshot::SnapshotArgs),
+    /// Render the 16 shapes, each in front of the camera, into one contact sheet (4x4, id order).
+    Shapes(actor::tools::shapes::ShapesArgs),
+    /// Time one playroom single-threaded: physics only, render only, both.
+    Bench(actor::tools::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -23,6 +29,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => actor::run(&args),
+        Command::Snapshot(args) => actor::tools::snapshot::snapshot(&args),
+        Command::Shapes(args) => actor::tools::shapes::shapes(&args),
+        Command::Bench(args) => actor::tools::bench::bench(&args),
     };
     shared::exit_code(result)
 }

@@ -1,5 +1,12 @@
 //! The learner: assembles batches from live actors, runs the libtorch updates, broadcasts weights,
-//! checkpoints and writes metrics (SPEC §3, §5).
+//! checkpoints and writes metrics (SPEC §3, §5); and `launch`, the supervisor of a whole run.
+
+pub mod batcher;
+pub mod checkpoint;
+pub mod launch;
+pub mod learner;
+pub mod metrics;
+pub mod tfevents;
 
 use std::path::PathBuf;
 
@@ -19,9 +26,13 @@ pub struct RunArgs {
 }
 
 /// Entry point of `learner run`, callable in-process by tests.
-pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+pub fn run(args: &RunArgs) -> anyhow::Result<learner::Stop> {
     let config = args.config.load()?;
     config.write_resolved(&args.run_dir)?;
-    tracing::info!(profile = %config.profile, variant = %config.model.variant, "learner starting");
-    anyhow::bail!("the learner loop is not built yet (issue 5); config {} is valid", args.config.config.display())
+    tracing::info!(
+        profile = %config.profile, variant = %config.model.variant, actors = config.training.actors,
+        run_dir = %args.run_dir.display(), "learner starting"
+    );
+    let mut learner = learner::Learner::new(config, args.run_dir.clone(), args.resume)?;
+    learner.run()
 }

@@ -16,13 +16,16 @@ struct Cli {
 enum Command {
     /// Train on slices from the actors and broadcast weights back (SPEC §5).
     Run(learner::RunArgs),
+    /// Start a learner and N actors as processes, supervise them, stop them cleanly (what launch.sh runs).
+    Launch(learner::launch::LaunchArgs),
 }
 
 fn main() -> ExitCode {
     shared::logging::init();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(args) => learner::run(&args),
+        Command::Run(args) => learner::run(&args).map(|_| ()),
+        Command::Launch(args) => learner::launch::launch(&args),
     };
     shared::exit_code(result)
 }

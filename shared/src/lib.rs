@@ -4,6 +4,10 @@
 pub mod config;
 pub mod ground_truth;
 pub mod logging;
+pub mod transport;
+pub mod wire;
+pub mod model;
+pub mod weights;
 
 pub use config::{Config, ConfigArgs, ConfigError, Variant};
 pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS};

@@ -107,6 +107,13 @@ pub struct PlayroomConfig {
     pub scene_length_max: u64,
     /// Give actor k the fixed shape k mod 16 at every reset (the per-shape experiment).
     pub fixed_shape_per_actor: bool,
+    /// Coulomb friction coefficient of objects, floor and walls (ours: with f_max it sets how far a
+    /// full push slides a 1 kg object).
+    pub friction: f32,
+    /// Linear and angular velocity damping of objects, 1/s (ours: the angular one stops round shapes
+    /// from rolling across the whole room after a push).
+    pub object_linear_damping: f32,
+    pub object_angular_damping: f32,
 }
 
 impl Default for PlayroomConfig {
@@ -131,6 +138,9 @@ impl Default for PlayroomConfig {
             scene_length_min: 1 << 13,
             scene_length_max: 1 << 15,
             fixed_shape_per_actor: false,
+            friction: 0.5,
+            object_linear_damping: 0.1,
+            object_angular_damping: 1.0,
         }
     }
 }

@@ -67,6 +67,13 @@ fn playroom(c: &Config) -> Check {
     at_least(p.min_visible_pixels.into(), 1, "playroom.min_visible_pixels")?;
     positive(p.step_seconds.into(), "playroom.step_seconds")?;
     at_least(p.substeps.into(), 1, "playroom.substeps")?;
+    rule(p.friction >= 0.0, "playroom.friction", || format!("must be >= 0, got {}", p.friction))?;
+    rule(p.object_linear_damping >= 0.0, "playroom.object_linear_damping", || {
+        format!("must be >= 0, got {}", p.object_linear_damping)
+    })?;
+    rule(p.object_angular_damping >= 0.0, "playroom.object_angular_damping", || {
+        format!("must be >= 0, got {}", p.object_angular_damping)
+    })?;
     rule(p.scene_length_min < p.scene_length_max, "playroom.scene_length_min", || {
         format!(
             "must be below playroom.scene_length_max ({}), got {}",

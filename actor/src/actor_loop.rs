@@ -1,0 +1,294 @@
+//! The actor's loop (SPEC §5, the supplement's data-gathering box):
+//!
+//! ```text
+//! wait for the learner's weights
+//! loop:
+//!     take the newest weights, if any                       (never stalls)
+//!     a_t ~ π(· | o_{t−1}, o_t)                              (random until two frames of a scene)
+//!     o_{t+1} = playroom.step(a_t); encode o_{t+1} once
+//!     l_{t+1} = world-model loss of a_t from o_{t−1}, o_t, o_{t+1}
+//!     history ← (o_{t+1}, a_t, masked a_t, l_{t+1}, ground truth)
+//!     every gather_per_batch steps: wait for a credit, cut batch_size / N slices, publish
+//! ```
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use rand::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use shared::model::{Encoding, Models, Policy};
+use shared::transport::{HistoryPublisher, ProgressSubscriber, Transport, WeightsSubscriber};
+use shared::wire::{HistorySlice, SliceHeader, SliceLayout, FORMAT_VERSION};
+use shared::Config;
+use tch::Tensor;
+
+use crate::history::History;
+use crate::playroom::Playroom;
+
+/// Counters an actor reports with every slice (cumulative since it started).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct ActorStats {
+    pub env_steps: u64,
+    pub play_steps: u64,
+    pub play2_steps: u64,
+    pub distance_sum: f64,
+    pub contributions: u64,
+}
+
+/// Where the actor stands with the learner's credits (backpressure).
+#[derive(Debug, Default)]
+struct Credits {
+    learner: u64,
+    /// Contributions published before the current learner appeared: lost with its predecessor.
+    offset: u64,
+    consumed: u64,
+}
+
+/// Weights the actor is acting with.
+#[derive(Debug, Default)]
+struct WeightsState {
+    policy_version: Option<u64>,
+}
+
+pub struct ActorLoop {
+    id: u32,
+    config: Config,
+    incarnation: u64,
+    transport: Transport,
+    publisher: HistoryPublisher,
+    notifier: iceoryx2::port::notifier::Notifier<shared::transport::Svc>,
+    weights: WeightsSubscriber,
+    progress: ProgressSubscriber,
+    progress_listener: iceoryx2::port::listener::Listener<shared::transport::Svc>,
+    models: Models,
+    policy: Policy,
+    playroom: Playroom,
+    history: History,
+    layout: SliceLayout,
+    rng: ChaCha8Rng,
+    weights_state: WeightsState,
+    credits: Credits,
+    pub stats: ActorStats,
+}
+
+impl ActorLoop {
+    pub fn new(config: Config, id: u32) -> Result<ActorLoop> {
+        let seed = config.training.seed.wrapping_add(u64::from(id));
+        shared::model::init_torch(config.policy.threads);
+        tch::manual_seed(seed as i64);
+        let device = shared::model::device(&config.policy.device);
+        let transport = Transport::open(&config, &format!("actor-{id}")).context("opening iceoryx2 services")?;
+        let fixed_shape = config.playroom.fixed_shape_per_actor.then_some(id as usize % 16);
+        let playroom = Playroom::new(&config.playroom, seed, fixed_shape).context("building the playroom")?;
+        Ok(ActorLoop {
+            id,
+            incarnation: rand::rng().next_u64(),
+            publisher: transport.history_publisher()?,
+            notifier: transport.history_notifier()?,
+            weights: transport.weights_subscriber()?,
+            progress: transport.progress_subscriber()?,
+            progress_listener: transport.progress_listener()?,
+            models: Models::new(&config, device),
+            policy: Policy::new(&config),
+            history: History::new(config.training.history_len, config.policy.horizon),
+            layout: SliceLayout::new(&config),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_511c),
+            playroom,
+            transport,
+            config,
+            weights_state: WeightsState::default(),
+            credits: Credits::default(),
+            stats: ActorStats::default(),
+        })
+    }
+
+    /// The policy_version the actor acts with (None before the first weights).
+    pub fn policy_version(&self) -> Option<u64> {
+        self.weights_state.policy_version
+    }
+
+    /// Run until SIGTERM/SIGINT, or for `max_steps` env steps when given (tests, tools).
+    pub fn run(&mut self, max_steps: Option<u64>) -> Result<()> {
+        if !self.wait_for_weights()? {
+            return Ok(());
+        }
+        let mut step: u64 = 0;
+        let mut codes: VecDeque<Encoding> = VecDeque::with_capacity(3);
+        let mut actions: VecDeque<(Vec<f32>, Vec<f32>)> = VecDeque::with_capacity(2);
+        let first = self.observe(&mut codes);
+        self.history.push_frame(step, self.playroom.scene_id(), self.playroom.frame(), first, None);
+
+        while max_steps.is_none_or(|m| step < m) {
+            if self.transport.termination_requested() {
+                tracing::info!(id = self.id, step, "termination requested; actor stops");
+                break;
+            }
+            self.take_newest_weights()?;
+
+            // Act on o_t (random until the history holds two frames of this scene).
+            let prev = (codes.len() >= 2).then(|| &codes[codes.len() - 2]);
+            let action = self.policy.act(&self.models, prev, codes.back().expect("o_t encoded"));
+            let result = self.playroom.step(&action);
+            self.history.set_action(&action, &result.masked_action);
+            step += 1;
+            if result.new_scene {
+                codes.clear();
+                actions.clear();
+            } else {
+                actions.push_back((action, result.masked_action));
+                if actions.len() > 2 {
+                    actions.pop_front();
+                }
+            }
+
+            // Encode o_{t+1} once; its world-model loss needs two earlier frames of the scene.
+            let truth = self.observe(&mut codes);
+            let loss = (codes.len() == 3 && actions.len() == 2).then(|| {
+                let raw = [actions[0].0.as_slice(), actions[1].0.as_slice()];
+                let masked = [actions[0].1.as_slice(), actions[1].1.as_slice()];
+                self.models.step_loss([&codes[0], &codes[1], &codes[2]], raw, masked)
+            });
+            self.history.push_frame(step, self.playroom.scene_id(), self.playroom.frame(), truth, loss);
+            self.count(&truth);
+
+            if step % self.config.training.gather_per_batch as u64 == 0 && !self.contribute()? {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// Encode the current frame into the ring of the last three encodings; return its ground truth.
+    fn observe(&mut self, codes: &mut VecDeque<Encoding>) -> shared::GroundTruth {
+        let p = &self.config.playroom;
+        let frame = Tensor::from_slice(self.playroom.frame())
+            .view([1, p.image_height as i64, p.image_width as i64, 3])
+            .to_device(self.models.device());
+        codes.push_back(self.models.encode(&frame));
+        if codes.len() > 3 {
+            codes.pop_front();
+        }
+        *self.playroom.ground_truth()
+    }
+
+    fn count(&mut self, truth: &shared::GroundTruth) {
+        self.stats.env_steps += 1;
+        self.stats.play_steps += u64::from(truth.n_actionable >= 1);
+        self.stats.play2_steps += u64::from(truth.n_actionable >= 2);
+        self.stats.distance_sum += f64::from(truth.mean_distance);
+    }
+
+    /// Block until the learner's weights arrive (an actor never acts with weights it was not sent).
+    /// Returns false if termination was requested while waiting.
+    fn wait_for_weights(&mut self) -> Result<bool> {
+        let started = Instant::now();
+        let mut last_log = Instant::now();
+        while self.weights_state.policy_version.is_none() {
+            if self.transport.termination_requested() {
+                return Ok(false);
+            }
+            self.take_newest_weights()?;
+            if self.weights_state.policy_version.is_none() {
+                if last_log.elapsed() > Duration::from_secs(10) {
+                    tracing::info!(id = self.id, waited_s = started.elapsed().as_secs(), "waiting for the learner's weights");
+                    last_log = Instant::now();
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        Ok(true)
+    }
+
+    /// Load the newest broadcast weights if they differ from the ones in use. Never blocks.
+    fn take_newest_weights(&mut self) -> Result<()> {
+        let mut newest = None;
+        while let Some(sample) = self.weights.receive().context("receiving weights")? {
+            newest = Some(sample);
+        }
+        let Some(sample) = newest else { return Ok(()) };
+        let header = *sample.user_header();
+        if header.format_version != FORMAT_VERSION {
+            tracing::warn!(got = header.format_version, "ignoring weights of another format version");
+            return Ok(());
+        }
+        if self.weights_state.policy_version == Some(header.policy_version) {
+            return Ok(());
+        }
+        self.models.load_weights(sample.payload()).context("loading broadcast weights")?;
+        if self.weights_state.policy_version.is_none() {
+            tracing::info!(id = self.id, policy_version = header.policy_version, "got the learner's weights; acting");
+        }
+        self.weights_state.policy_version = Some(header.policy_version);
+        Ok(())
+    }
+
+    fn read_credits(&mut self) -> Result<()> {
+        let mut newest = None;
+        while let Some(sample) = self.progress.receive().context("receiving progress")? {
+            newest = Some(sample);
+        }
+        if let Some(sample) = newest {
+            let learner = sample.user_header().learner_incarnation;
+            if learner != self.credits.learner {
+                // A new learner: whatever the old one had not consumed died with it.
+                self.credits = Credits { learner, offset: self.stats.contributions, consumed: 0 };
+            }
+            let i = 2 * self.id as usize;
+            let payload = sample.payload();
+            if payload.len() > i + 1 && payload[i] == self.incarnation {
+                self.credits.consumed = payload[i + 1];
+            }
+        }
+        Ok(())
+    }
+
+    fn in_flight(&self) -> u64 {
+        self.stats.contributions.saturating_sub(self.credits.offset + self.credits.consumed)
+    }
+
+    /// Publish one contribution once a credit is free. Waiting is bounded by events and termination,
+    /// never by the learner's liveness: an actor without a learner waits, and carries on when one
+    /// (re)appears. Returns false if termination was requested.
+    fn contribute(&mut self) -> Result<bool> {
+        self.read_credits()?;
+        while self.in_flight() >= self.config.transport.max_in_flight as u64 {
+            if self.transport.termination_requested() {
+                return Ok(false);
+            }
+            let _ = self.progress_listener.timed_wait(|_| {}, Duration::from_millis(100));
+            self.take_newest_weights()?;
+            self.read_credits()?;
+        }
+        let header = SliceHeader {
+            format_version: FORMAT_VERSION,
+            actor_id: self.id,
+            incarnation: self.incarnation,
+            policy_version: self.weights_state.policy_version.unwrap_or(0),
+            contribution: self.stats.contributions,
+            env_steps: self.stats.env_steps,
+            play_steps: self.stats.play_steps,
+            play2_steps: self.stats.play2_steps,
+            distance_sum: self.stats.distance_sum,
+            ..self.layout.header()
+        };
+        let slices = self.history.cut_slices(self.config.slices_per_actor(), &self.layout, header, &mut self.rng);
+        if slices.is_empty() {
+            return Ok(true);
+        }
+        for slice in &slices {
+            publish_slice(&self.publisher, &self.layout, slice)?;
+        }
+        self.stats.contributions += 1;
+        let _ = self.notifier.notify();
+        Ok(true)
+    }
+}
+
+/// Write one slice straight into a loaned shared-memory sample and send it.
+pub fn publish_slice(publisher: &HistoryPublisher, layout: &SliceLayout, slice: &HistorySlice) -> Result<usize> {
+    let mut sample = publisher.loan_slice(layout.payload_len()).context("loaning a slice sample")?;
+    *sample.user_header_mut() = slice.header;
+    slice.encode_into(layout, sample.payload_mut());
+    sample.send().context("sending a slice")
+}

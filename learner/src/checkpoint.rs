@@ -1,0 +1,176 @@
+//! Checkpoints: everything needed to resume (weights, Adam moments, policy_version, counters) in
+//! one file, written to a temporary name, synced, then renamed — so a crash at any moment leaves the
+//! previous checkpoint intact. A checksum guards against a truncated or damaged file; `newest`
+//! skips such a file and falls back to the one before.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::tfevents::crc32c;
+
+const MAGIC: &[u8; 8] = b"PLAYCKPT";
+const FORMAT: u32 = 1;
+/// Checkpoints kept in the directory; older ones are removed after each save.
+const KEEP: usize = 3;
+
+/// Counters that survive a restart.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    pub policy_version: u64,
+    pub env_steps: u64,
+    pub play_steps: u64,
+    pub play2_steps: u64,
+    pub distance_sum: f64,
+    pub slices_trained: u64,
+    pub slices_refused: u64,
+    pub variant: String,
+    pub profile: String,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("checkpoint I/O at {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path} is not a valid checkpoint: {reason}")]
+    Invalid { path: PathBuf, reason: String },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
+    move |source| CheckpointError::Io { path: path.to_path_buf(), source }
+}
+
+pub fn file_name(policy_version: u64) -> String {
+    format!("ckpt-{policy_version:010}.bin")
+}
+
+/// Write a checkpoint atomically into `dir`; returns its path.
+pub fn save(dir: &Path, counters: &Counters, state: &[u8]) -> Result<PathBuf, CheckpointError> {
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let meta = serde_json::to_vec(counters).expect("counters serialise");
+    let mut bytes = Vec::with_capacity(32 + meta.len() + state.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&FORMAT.to_le_bytes());
+    bytes.extend_from_slice(&(meta.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&meta);
+    bytes.extend_from_slice(&(state.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(state);
+    let crc = crc32c(&bytes);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+
+    let path = dir.join(file_name(counters.policy_version));
+    let tmp = dir.join(format!(".{}.tmp", file_name(counters.policy_version)));
+    {
+        let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
+        f.write_all(&bytes).map_err(io(&tmp))?;
+        f.sync_all().map_err(io(&tmp))?;
+    }
+    fs::rename(&tmp, &path).map_err(io(&path))?;
+    if let Ok(d) = fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    for old in list(dir).into_iter().skip(KEEP) {
+        let _ = fs::remove_file(old);
+    }
+    Ok(path)
+}
+
+/// Checkpoint files in `dir`, newest first.
+pub fn list(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("ckpt-") && n.ends_with(".bin")))
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    files.reverse();
+    files
+}
+
+/// Read and verify one checkpoint file.
+pub fn load(path: &Path) -> Result<(Counters, Vec<u8>), CheckpointError> {
+    let bytes = fs::read(path).map_err(io(path))?;
+    let invalid = |reason: &str| CheckpointError::Invalid { path: path.to_path_buf(), reason: reason.to_string() };
+    if bytes.len() < 8 + 4 + 8 + 8 + 4 || &bytes[..8] != MAGIC {
+        return Err(invalid("wrong magic or too short"));
+    }
+    let (body, crc) = bytes.split_at(bytes.len() - 4);
+    if crc32c(body) != u32::from_le_bytes(crc.try_into().unwrap()) {
+        return Err(invalid("checksum mismatch (truncated or damaged)"));
+    }
+    let format = u32::from_le_bytes(body[8..12].try_into().unwrap());
+    if format != FORMAT {
+        return Err(invalid(&format!("format {format}, expected {FORMAT}")));
+    }
+    let meta_len = u64::from_le_bytes(body[12..20].try_into().unwrap()) as usize;
+    let meta_end = 20 + meta_len;
+    let counters: Counters = serde_json::from_slice(body.get(20..meta_end).ok_or_else(|| invalid("short metadata"))?)
+        .map_err(|e| invalid(&format!("metadata: {e}")))?;
+    let state_len = u64::from_le_bytes(body.get(meta_end..meta_end + 8).ok_or_else(|| invalid("short"))?.try_into().unwrap()) as usize;
+    let state = body.get(meta_end + 8..meta_end + 8 + state_len).ok_or_else(|| invalid("short state"))?.to_vec();
+    Ok((counters, state))
+}
+
+/// The newest valid checkpoint in `dir`, skipping (with a warning) any that fail verification.
+pub fn newest(dir: &Path) -> Option<(PathBuf, Counters, Vec<u8>)> {
+    for path in list(dir) {
+        match load(&path) {
+            Ok((c, s)) => return Some((path, c, s)),
+            Err(e) => tracing::warn!("skipping checkpoint: {e}"),
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn counters(v: u64) -> Counters {
+        Counters { policy_version: v, env_steps: 48 * v, variant: "ID-SP".into(), ..Counters::default() }
+    }
+
+    #[test]
+    fn save_then_load_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = save(dir.path(), &counters(5), b"state bytes").unwrap();
+        let (c, s) = load(&path).unwrap();
+        assert_eq!(c, counters(5));
+        assert_eq!(s, b"state bytes");
+    }
+
+    #[test]
+    fn newest_skips_a_damaged_file_and_old_ones_are_pruned() {
+        let dir = tempfile::tempdir().unwrap();
+        for v in 1..=5 {
+            save(dir.path(), &counters(v), &[v as u8; 100]).unwrap();
+        }
+        assert_eq!(list(dir.path()).len(), KEEP);
+        // Damage the newest: truncate it, as a crash during a non-atomic write would.
+        let newest_path = dir.path().join(file_name(5));
+        let bytes = fs::read(&newest_path).unwrap();
+        fs::write(&newest_path, &bytes[..bytes.len() / 2]).unwrap();
+        let (path, c, s) = newest(dir.path()).unwrap();
+        assert_eq!(path, dir.path().join(file_name(4)));
+        assert_eq!(c.policy_version, 4);
+        assert_eq!(s, vec![4u8; 100]);
+        // A flipped byte is caught by the checksum.
+        let p4 = dir.path().join(file_name(4));
+        let mut bytes = fs::read(&p4).unwrap();
+        bytes[40] ^= 1;
+        fs::write(&p4, bytes).unwrap();
+        assert!(matches!(load(&p4), Err(CheckpointError::Invalid { .. })));
+    }
+
+    #[test]
+    fn no_temporary_files_are_left_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        save(dir.path(), &counters(1), b"x").unwrap();
+        let names: Vec<_> = fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, vec![std::ffi::OsString::from(file_name(1))]);
+    }
+}

@@ -1,0 +1,223 @@
+//! `learner launch`: the supervisor behind `./launch.sh`. It starts one learner and N actors, each
+//! its own process, shows a one-line live status, restarts an actor that dies (and the learner, with
+//! `--resume`), and on Ctrl-C or SIGTERM stops every child, reaps it, and cleans up what iceoryx2
+//! left behind — so no process or shared-memory segment outlives the run.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use shared::{Config, ConfigArgs};
+use tokio::process::{Child, Command};
+use tokio::signal::unix::{signal, SignalKind};
+
+/// Options of `learner launch`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct LaunchArgs {
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Run directory (default: runs/<profile>-<variant>).
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
+    /// Continue from the newest checkpoint in the run directory.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// One supervised process.
+struct Proc {
+    name: String,
+    args: Vec<String>,
+    log: PathBuf,
+    child: Option<Child>,
+    restarts: u32,
+    last_start: Instant,
+}
+
+impl Proc {
+    fn spawn(&mut self, exe: &Path) -> Result<()> {
+        let log = std::fs::OpenOptions::new().create(true).append(true).open(&self.log)
+            .with_context(|| format!("opening {}", self.log.display()))?;
+        let child = Command::new(exe)
+            .args(&self.args)
+            .stdin(Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log)
+            .kill_on_drop(true)
+            .spawn()
+            .with_context(|| format!("starting {} ({})", self.name, exe.display()))?;
+        self.child = Some(child);
+        self.last_start = Instant::now();
+        Ok(())
+    }
+
+    fn pid(&self) -> Option<i32> {
+        self.child.as_ref().and_then(|c| c.id()).map(|p| p as i32)
+    }
+
+    fn signal(&self, sig: i32) {
+        if let Some(pid) = self.pid() {
+            // SAFETY: kill(2) on a child we spawned and have not reaped; at worst it fails with ESRCH.
+            unsafe {
+                libc::kill(pid, sig);
+            }
+        }
+    }
+
+    /// Reap the child if it exited (iceoryx2 treats an unreaped child as alive; crates.md pitfall 7).
+    fn exited(&mut self) -> Option<std::process::ExitStatus> {
+        let status = self.child.as_mut()?.try_wait().ok()??;
+        self.child = None;
+        Some(status)
+    }
+}
+
+pub fn launch(args: &LaunchArgs) -> Result<()> {
+    let config = args.config.load()?;
+    let run_dir = args.run_dir.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("runs/{}-{}", config.profile, config.model.variant.name().to_lowercase()))
+    });
+    let resolved = config.write_resolved(&run_dir)?;
+    let logs = run_dir.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(supervise(&config, &run_dir, &resolved, &logs, args.resume))
+}
+
+fn sibling(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating this executable")?;
+    let path = exe.with_file_name(name);
+    anyhow::ensure!(path.exists(), "{} not found next to {}; run scripts/setup.sh", name, exe.display());
+    Ok(path)
+}
+
+async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path, resume: bool) -> Result<()> {
+    let learner_exe = std::env::current_exe()?;
+    let actor_exe = sibling("actor")?;
+    let cfg = resolved.display().to_string();
+    let now = Instant::now();
+    let mut learner_args = vec!["run".into(), "--config".into(), cfg.clone(), "--run-dir".into(), run_dir.display().to_string()];
+    if resume {
+        learner_args.push("--resume".into());
+    }
+    let mut learner = Proc { name: "learner".into(), args: learner_args, log: logs.join("learner.log"), child: None, restarts: 0, last_start: now };
+    learner.spawn(&learner_exe)?;
+    let mut actors: Vec<Proc> = (0..config.training.actors)
+        .map(|k| Proc {
+            name: format!("actor-{k}"),
+            args: vec!["run".into(), "--config".into(), cfg.clone(), "--id".into(), k.to_string()],
+            log: logs.join(format!("actor-{k}.log")),
+            child: None,
+            restarts: 0,
+            last_start: now,
+        })
+        .collect();
+    for a in &mut actors {
+        a.spawn(&actor_exe)?;
+    }
+    eprintln!(
+        "playroom: {} actors and a learner ({} {}), run dir {}, logs in {}",
+        actors.len(), config.profile, config.model.variant, run_dir.display(), logs.display()
+    );
+
+    let mut sigterm = signal(SignalKind::terminate())?;
+    let mut sigint = signal(SignalKind::interrupt())?;
+    let mut tick = tokio::time::interval(Duration::from_secs(1));
+    let tty = std::io::stderr().is_terminal();
+    let mut last_plain = Instant::now();
+    let outcome: Result<()> = loop {
+        tokio::select! {
+            _ = sigterm.recv() => break Ok(()),
+            _ = sigint.recv() => break Ok(()),
+            _ = tick.tick() => {}
+        }
+        // The learner: done when it reached max_updates; resumed from its checkpoint if it crashed.
+        if let Some(status) = learner.exited() {
+            if status.success() {
+                eprintln!("\nplayroom: the learner finished");
+                break Ok(());
+            }
+            learner.restarts += 1;
+            tracing::warn!(%status, restarts = learner.restarts, "the learner died; restarting it with --resume");
+            if !learner.args.iter().any(|a| a == "--resume") {
+                learner.args.push("--resume".into());
+            }
+            if learner.restarts > 5 && learner.last_start.elapsed() < Duration::from_secs(30) {
+                break Err(anyhow::anyhow!("the learner keeps dying; see {}", learner.log.display()));
+            }
+            learner.spawn(&learner_exe)?;
+        }
+        for a in &mut actors {
+            if let Some(status) = a.exited() {
+                a.restarts += 1;
+                tracing::warn!(actor = %a.name, %status, restarts = a.restarts, "an actor died; restarting it");
+                // A crash loop should not spin: wait a little before restarting a fast-failing actor.
+                if a.last_start.elapsed() < Duration::from_secs(2) {
+                    tokio::time::sleep(Duration::from_secs(1)).await;
+                }
+                a.spawn(&actor_exe)?;
+            }
+        }
+        let alive = actors.iter().filter(|a| a.child.is_some()).count();
+        let restarts: u32 = actors.iter().map(|a| a.restarts).sum();
+        let line = status_line(run_dir, alive, actors.len(), restarts);
+        if tty {
+            eprint!("\r\x1b[2K{line}");
+            let _ = std::io::stderr().flush();
+        } else if last_plain.elapsed() >= Duration::from_secs(30) {
+            eprintln!("{line}");
+            last_plain = Instant::now();
+        }
+    };
+    eprintln!();
+    shutdown(&mut learner, &mut actors).await;
+    clean_shared_memory(config);
+    eprintln!("playroom: stopped; run dir {}", run_dir.display());
+    outcome
+}
+
+fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> String {
+    let status: Option<serde_json::Value> =
+        std::fs::read(run_dir.join("status.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let get = |k: &str| status.as_ref().and_then(|s| s.get(k)).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+    format!(
+        "updates {:.0} | {:.2} upd/s | {:.0} env steps/s | play {:.1}% | loss_id {:.3} | actors {alive}/{total} alive, {restarts} restarts",
+        get("update"), get("updates_per_s"), get("env_steps_per_s"), 100.0 * get("play_frequency"), get("loss_id")
+    )
+}
+
+/// SIGTERM to everyone (actors first, so the learner's final checkpoint sees no new slices), then
+/// SIGKILL whoever has not exited after 10 s. Every child is reaped.
+async fn shutdown(learner: &mut Proc, actors: &mut [Proc]) {
+    for a in actors.iter() {
+        a.signal(libc::SIGTERM);
+    }
+    learner.signal(libc::SIGTERM);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    for p in actors.iter_mut().chain(std::iter::once(learner)) {
+        if let Some(child) = p.child.as_mut() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if tokio::time::timeout(left, child.wait()).await.is_err() {
+                tracing::warn!(process = %p.name, "did not stop within 10 s; killing it");
+                let _ = child.kill().await;
+            }
+            p.child = None;
+        }
+    }
+}
+
+/// Remove the resources of any of our processes that died without cleaning up (kill -9).
+fn clean_shared_memory(config: &Config) {
+    match shared::transport::Transport::open(config, "launcher") {
+        Ok(t) => {
+            let cleaned = t.cleanup_dead_nodes();
+            if cleaned > 0 {
+                tracing::info!(cleaned, "removed stale iceoryx2 resources");
+            }
+        }
+        Err(e) => tracing::warn!("could not check for stale iceoryx2 resources: {e}"),
+    }
+    shared::transport::remove_idle_global_segment();
+}

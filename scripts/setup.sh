@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# Set up everything Playroom needs on a fresh machine, idempotently:
+#   1. Debian packages for rendering on CPU (lavapipe) — skipped when present;
+#   2. a project-local Python venv (.venv) with torch==2.15.0, the libtorch that tch 0.27 links;
+#   3. a release build of the workspace, whose binaries find libtorch through an rpath.
+# Safe to rerun; prints nothing but a line per step when there is nothing to do.
+# Options: --no-build (steps 1-2 only), --quiet (no step lines).
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+BUILD=1
+QUIET=0
+for arg in "$@"; do
+  case "$arg" in
+    --no-build) BUILD=0 ;;
+    --quiet) QUIET=1 ;;
+    -h|--help) sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "setup.sh: unknown option '$arg' (try --help)" >&2; exit 2 ;;
+  esac
+done
+
+STEP="start"
+trap 'echo "setup.sh: step \"$STEP\" failed (exit $?); see the messages above" >&2' ERR
+step() { STEP="$1"; [ "$QUIET" = 1 ] || echo "==> $1"; }
+
+TORCH_VERSION="2.15.0"
+PY_PACKAGES=("torch==$TORCH_VERSION" "numpy" "safetensors")
+VENV="$ROOT/.venv"
+STAMP="$VENV/.playroom-python-ok"
+
+# --- 1. Debian packages ---------------------------------------------------------------------------
+DEB_PACKAGES=(mesa-vulkan-drivers libvulkan1)
+missing=()
+for p in "${DEB_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  step "installing Debian packages: ${missing[*]}"
+  SUDO=""
+  [ "$(id -u)" = 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+else
+  step "Debian packages present (${DEB_PACKAGES[*]})"
+fi
+
+# --- 2. Python venv with torch ---------------------------------------------------------------------
+if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "${PY_PACKAGES[*]}" ]; then
+  step "creating .venv with ${PY_PACKAGES[*]} (about 4 GB, 1-2 minutes)"
+  [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
+  "$VENV/bin/pip" install --quiet --disable-pip-version-check "${PY_PACKAGES[@]}"
+  "$VENV/bin/python" - "$TORCH_VERSION" <<'PY'
+import sys, torch
+want = sys.argv[1]
+got = torch.__version__.split("+")[0]
+if got != want:
+    sys.exit(f"torch {torch.__version__} installed, but tch 0.27 needs exactly {want}")
+PY
+  echo "${PY_PACKAGES[*]}" > "$STAMP"
+else
+  step "Python venv present (.venv: ${PY_PACKAGES[*]})"
+fi
+# .cargo/config.toml points LIBTORCH at this link, so plain cargo commands work after set-up.
+TORCH_DIR="$(echo "$VENV"/lib/python3*/site-packages/torch)"
+[ -d "$TORCH_DIR/lib" ] || { STEP="locating libtorch"; echo "setup.sh: no torch/lib under $VENV" >&2; false; }
+[ "$(readlink "$VENV/libtorch" 2>/dev/null)" = "$TORCH_DIR" ] || ln -sfn "$TORCH_DIR" "$VENV/libtorch"
+
+# --- 3. Release build ------------------------------------------------------------------------------
+if [ "$BUILD" = 1 ]; then
+  step "building the workspace (release; the first build takes about 10 minutes on 2 cores)"
+  cargo build --release --workspace --bins --quiet
+fi
+trap - ERR

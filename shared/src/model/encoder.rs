@@ -1,0 +1,108 @@
+//! The convolutional encoder shared in design by the world model and the self-model (each has its
+//! own weights): 12 conv layers (3×3, padding 1, ReLU), a 2-stride max-pool after every other layer,
+//! one fully connected layer to the latent (paper, supplement "Model architectures").
+
+use tch::nn::{self, Module};
+use tch::{Kind, Tensor};
+
+/// Xavier-uniform (Glorot) for a weight of shape [out, in, k...] (paper: Xavier initialisation);
+/// tch's default is Kaiming, so every layer of ours names its init.
+pub(crate) fn xavier(dims: &[i64]) -> nn::Init {
+    let receptive: i64 = dims[2..].iter().product();
+    let (fan_out, fan_in) = (dims[0] * receptive, dims[1] * receptive);
+    let bound = (6.0 / (fan_in + fan_out) as f64).sqrt();
+    nn::Init::Uniform { lo: -bound, up: bound }
+}
+
+/// A fully connected layer with Xavier weights and zero biases.
+pub(crate) fn linear(p: nn::Path, inputs: i64, outputs: i64) -> nn::Linear {
+    let config = nn::LinearConfig {
+        ws_init: xavier(&[outputs, inputs]),
+        bs_init: Some(nn::Init::Const(0.0)),
+        bias: true,
+    };
+    nn::linear(p, inputs, outputs, config)
+}
+
+/// Spatial size after one 2×2, stride-2 max-pool with `ceil_mode` (so a 1-pixel map stays 1).
+fn pooled(side: i64) -> i64 {
+    (side + 1) / 2
+}
+
+#[derive(Debug)]
+pub struct Encoder {
+    convs: Vec<nn::Conv2D>,
+    fc: nn::Linear,
+    /// Flattened size of the top conv layer (after its pool): the LF latent space.
+    top_dim: i64,
+}
+
+impl Encoder {
+    /// `channels` has one entry per conv layer; frames are `height`×`width` RGB.
+    pub fn new(p: nn::Path, channels: &[i64], latent_dim: i64, height: i64, width: i64) -> Encoder {
+        let mut convs = Vec::with_capacity(channels.len());
+        let (mut h, mut w, mut cin) = (height, width, 3);
+        for (i, &cout) in channels.iter().enumerate() {
+            let config = nn::ConvConfig {
+                padding: 1,
+                ws_init: xavier(&[cout, cin, 3, 3]),
+                bs_init: nn::Init::Const(0.0),
+                ..Default::default()
+            };
+            convs.push(nn::conv2d(&p / format!("conv{i}"), cin, cout, 3, config));
+            if Self::pools_after(i) {
+                (h, w) = (pooled(h), pooled(w));
+            }
+            cin = cout;
+        }
+        let top_dim = cin * h * w;
+        let fc = linear(&p / "fc", top_dim, latent_dim);
+        Encoder { convs, fc, top_dim }
+    }
+
+    /// Every other layer (the 2nd, 4th, ...) is followed by a max-pool.
+    fn pools_after(layer: usize) -> bool {
+        layer % 2 == 1
+    }
+
+    pub fn top_dim(&self) -> i64 {
+        self.top_dim
+    }
+
+    /// u8 frames [N,H,W,3] → float [N,3,H,W] in [0, 1], contiguous so convs take the NCHW kernels.
+    pub fn preprocess(frames: &Tensor) -> Tensor {
+        frames.permute([0, 3, 1, 2]).to_kind(Kind::Float).contiguous() / 255.0
+    }
+
+    /// Conv stack on preprocessed input; calls `each` with every conv layer's output (after ReLU
+    /// and, where there is one, the pool). Returns the top conv map [N,C,h,w].
+    fn convs(&self, x: &Tensor, mut each: impl FnMut(&Tensor)) -> Tensor {
+        let mut x = x.shallow_clone();
+        for (i, conv) in self.convs.iter().enumerate() {
+            x = conv.forward(&x).relu(); // [N,C_i,h,w]
+            if Self::pools_after(i) {
+                x = x.max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], true); // [N,C_i,ceil(h/2),ceil(w/2)]
+            }
+            each(&x);
+        }
+        x
+    }
+
+    /// u8 frames [N,H,W,3] → (top conv layer flattened [N,top_dim], latent [N,latent_dim]).
+    pub fn forward(&self, frames: &Tensor) -> (Tensor, Tensor) {
+        let x = Self::preprocess(frames); // [N,3,H,W]
+        let top = self.convs(&x, |_| {}).flatten(1, -1); // [N,top_dim]
+        let latent = self.fc.forward(&top); // [N,latent_dim]
+        (top, latent)
+    }
+
+    /// Every layer's activations for the transfer probes: the 12 conv maps [N,C_i,h_i,w_i], then the
+    /// latent [N,latent_dim].
+    pub fn forward_all(&self, frames: &Tensor) -> Vec<Tensor> {
+        let x = Self::preprocess(frames);
+        let mut layers = Vec::with_capacity(self.convs.len() + 1);
+        let top = self.convs(&x, |t| layers.push(t.shallow_clone()));
+        layers.push(self.fc.forward(&top.flatten(1, -1)));
+        layers
+    }
+}

@@ -1,0 +1,45 @@
+//! The neural models (SPEC §3, §4): encoders, the world model (ID, LF), the self-model, the policy,
+//! and the learner's update with its Adam optimiser.
+//!
+//! Parameter names are paths (`wm.encoder.conv0.weight`, `lf.fc0.bias`, `sm.heads.weight`), so the
+//! safetensors export (`weights.rs`) opens in PyTorch as it is.
+
+mod encoder;
+mod models;
+mod optim;
+mod policy;
+mod self_model;
+mod targets;
+mod trainer;
+mod world_model;
+
+pub use encoder::Encoder;
+pub use models::{Architecture, Encoding, Models};
+pub use optim::Adam;
+pub use policy::{sample_boltzmann, score_candidates, Policy};
+pub use self_model::SelfModel;
+pub use targets::{thresh_action, thresh_loss};
+pub use trainer::{Batch, BatchLosses, TrainLosses, Trainer};
+pub use world_model::{InverseDynamics, LatentFuture, WorldModel};
+
+/// Set libtorch's intra-op thread count for this process (actors: `policy.threads`, the learner:
+/// `training.threads`). Call once, early, before any tensor work.
+pub fn init_torch(threads: usize) {
+    tch::set_num_threads(threads.max(1) as i32);
+}
+
+/// Parse a config device name: `cpu`, `cuda` (device 0) or `cuda:N`.
+pub fn device(name: &str) -> tch::Device {
+    match name {
+        "cpu" => tch::Device::Cpu,
+        "cuda" => tch::Device::Cuda(0),
+        other => match other.strip_prefix("cuda:").and_then(|n| n.parse::<usize>().ok()) {
+            Some(n) => tch::Device::Cuda(n),
+            // Config validation rejects anything else before a model is built.
+            None => panic!("unknown device `{other}`; expected cpu, cuda or cuda:N"),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,272 @@
+//! `Models`: the world model (+LF) and self-model of one variant on one device, with their stores.
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+use tch::{nn, Device, Kind, Tensor};
+
+use super::encoder::Encoder;
+use super::self_model::SelfModel;
+use super::world_model::{InverseDynamics, LatentFuture, WorldModel};
+use crate::config::{Config, Variant};
+use crate::weights::{self, WeightsError, WeightsFile};
+
+/// Every number that fixes a tensor's shape; written into weight headers and compared on load.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Architecture {
+    pub encoder_channels: Vec<i64>,
+    pub latent_dim: i64,
+    pub id_hidden: i64,
+    pub lf_hidden: i64,
+    pub sm_hidden: i64,
+    pub image_height: i64,
+    pub image_width: i64,
+    pub action_dim: i64,
+    pub horizon: i64,
+    /// |C|+1, the classes of each self-model head.
+    pub loss_classes: i64,
+}
+
+impl Architecture {
+    pub fn from_config(c: &Config) -> Architecture {
+        let m = &c.model;
+        Architecture {
+            encoder_channels: m.encoder_channels.clone(),
+            latent_dim: m.latent_dim,
+            id_hidden: m.id_hidden,
+            lf_hidden: m.lf_hidden,
+            sm_hidden: m.sm_hidden,
+            image_height: c.playroom.image_height.into(),
+            image_width: c.playroom.image_width.into(),
+            action_dim: c.action_dim() as i64,
+            horizon: c.policy.horizon as i64,
+            loss_classes: c.policy.loss_bins.len() as i64 + 1,
+        }
+    }
+
+    /// "field: ours X, theirs Y" for every field that differs (empty when equal).
+    pub fn differences(&self, theirs: &Architecture) -> Vec<String> {
+        let (a, b) = (serde_json::to_value(self).unwrap(), serde_json::to_value(theirs).unwrap());
+        let (a, b) = (a.as_object().unwrap(), b.as_object().unwrap());
+        a.iter()
+            .filter(|(k, v)| b.get(*k) != Some(v))
+            .map(|(k, v)| format!("{k}: model {v}, file {}", b.get(k).map_or("missing".into(), |x| x.to_string())))
+            .collect()
+    }
+}
+
+/// The encodings of a batch of frames, computed once and shared by the WM loss and the policy.
+#[derive(Debug)]
+pub struct Encoding {
+    /// WM encoder latent [B,L].
+    pub wm: Tensor,
+    /// WM encoder top conv layer, flattened [B,D]: the LF latent space (LF-SP only).
+    pub wm_top: Option<Tensor>,
+    /// SM encoder latent [B,Ls].
+    pub sm: Tensor,
+}
+
+impl Encoding {
+    /// Row `i` as an encoding of one frame (B = 1); shares storage.
+    pub fn row(&self, i: i64) -> Encoding {
+        Encoding {
+            wm: self.wm.narrow(0, i, 1),
+            wm_top: self.wm_top.as_ref().map(|t| t.narrow(0, i, 1)),
+            sm: self.sm.narrow(0, i, 1),
+        }
+    }
+}
+
+/// The world model (ID, and LF for LF-SP) and the self-model of one variant. Each parameter group
+/// (WM encoder, ID head, LF head, SM) has its own `VarStore`, so the groups stay separate for the
+/// optimiser and the IDRW encoder can be frozen alone.
+pub struct Models {
+    pub variant: Variant,
+    pub profile: String,
+    pub architecture: Architecture,
+    pub loss_bins: Vec<f64>,
+    pub wm: WorldModel,
+    pub sm: SelfModel,
+    device: Device,
+    pub(crate) wm_encoder_vs: nn::VarStore,
+    pub(crate) wm_id_vs: nn::VarStore,
+    pub(crate) lf_vs: Option<nn::VarStore>,
+    pub(crate) sm_vs: nn::VarStore,
+}
+
+impl std::fmt::Debug for Models {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Models").field("variant", &self.variant).field("architecture", &self.architecture).finish()
+    }
+}
+
+impl Models {
+    /// Build fresh models with Xavier init, from tch's RNG (seed it with `tch::manual_seed`).
+    pub fn new(config: &Config, device: Device) -> Models {
+        let arch = Architecture::from_config(config);
+        let variant = config.model.variant;
+        let encoder = |p: nn::Path| {
+            Encoder::new(p, &arch.encoder_channels, arch.latent_dim, arch.image_height, arch.image_width)
+        };
+        // Creation order fixes which random numbers each group draws; keep it.
+        let mut wm_encoder_vs = nn::VarStore::new(device);
+        let wm_encoder = encoder(wm_encoder_vs.root() / "wm" / "encoder");
+        let wm_id_vs = nn::VarStore::new(device);
+        let id = InverseDynamics::new(wm_id_vs.root() / "wm" / "id", arch.latent_dim, arch.action_dim, arch.id_hidden);
+        let (lf_vs, lf) = if variant.has_latent_future() {
+            let vs = nn::VarStore::new(device);
+            let lf = LatentFuture::new(vs.root() / "lf", wm_encoder.top_dim(), arch.action_dim, arch.lf_hidden);
+            (Some(vs), Some(lf))
+        } else {
+            (None, None)
+        };
+        let sm_vs = nn::VarStore::new(device);
+        let sm_encoder = encoder(sm_vs.root() / "sm" / "encoder");
+        let sm = SelfModel::new(
+            sm_vs.root() / "sm",
+            sm_encoder,
+            arch.latent_dim,
+            arch.action_dim,
+            arch.sm_hidden,
+            arch.horizon,
+            arch.loss_classes,
+        );
+        if variant.frozen_encoder() {
+            wm_encoder_vs.freeze();
+        }
+        Models {
+            variant,
+            profile: config.profile.clone(),
+            architecture: arch,
+            loss_bins: config.policy.loss_bins.clone(),
+            wm: WorldModel { encoder: wm_encoder, id, lf },
+            sm,
+            device,
+            wm_encoder_vs,
+            wm_id_vs,
+            lf_vs,
+            sm_vs,
+        }
+    }
+
+    pub fn device(&self) -> Device {
+        self.device
+    }
+
+    /// Encode frames [B,H,W,3] u8 (any device) with both encoders, without autograd.
+    pub fn encode(&self, frames: &Tensor) -> Encoding {
+        tch::no_grad(|| {
+            let frames = frames.to_device(self.device);
+            let (top, wm) = self.wm.encoder.forward(&frames); // [B,D], [B,L]
+            let (_, sm) = self.sm.encoder.forward(&frames); // [B,Ls]
+            Encoding { wm, wm_top: self.variant.has_latent_future().then_some(top), sm }
+        })
+    }
+
+    /// The actor's world-model loss l_s (SPEC §5): for ID variants, L_ID of predicting masked
+    /// a_{s−1} from o_{s−2}, o_{s−1}, o_s and masked a_{s−2}; for LF-SP, L_LF of predicting the top
+    /// latent of o_s from those of o_{s−2}, o_{s−1} and a_{s−2}, a_{s−1}. `codes` are the encodings of
+    /// o_{s−2}, o_{s−1}, o_s; `actions` and `masked_actions` are [a_{s−2}, a_{s−1}]. The raw actions
+    /// enter no world model (ours, see `LatentFuture`); they are taken so callers need not choose.
+    pub fn step_loss(&self, codes: [&Encoding; 3], actions: [&[f32]; 2], masked_actions: [&[f32]; 2]) -> f32 {
+        let _ = actions;
+        tch::no_grad(|| {
+            let row = |a: &[f32]| action_row(a, self.device); // [1,A]
+            let (a_prev, a_cur) = (row(masked_actions[0]), row(masked_actions[1]));
+            let loss = match &self.wm.lf {
+                Some(lf) => {
+                    let top = |e: &Encoding| e.wm_top.as_ref().expect("LF-SP encodings carry wm_top").shallow_clone();
+                    let prediction = lf.forward(&top(codes[0]), &top(codes[1]), &a_prev, &a_cur);
+                    LatentFuture::loss(&prediction, &top(codes[2]))
+                }
+                None => {
+                    let logits = self.wm.id.forward(&codes[0].wm, &codes[1].wm, &codes[2].wm, &a_prev);
+                    InverseDynamics::loss(&logits, &a_cur)
+                }
+            };
+            loss.double_value(&[0]) as f32
+        })
+    }
+
+    /// Every parameter by name (sorted), the frozen encoder included.
+    pub fn named_variables(&self) -> Vec<(String, Tensor)> {
+        let mut all: Vec<(String, Tensor)> = self.stores().flat_map(|vs| vs.variables()).collect();
+        all.sort_by(|a, b| a.0.cmp(&b.0));
+        all
+    }
+
+    /// The optimiser's parameter groups (SPEC §3): `wm` (encoder, unless frozen, and ID head; L_ID),
+    /// `lf` (L_LF) and `sm` (L_Λ). Names sorted within each group.
+    pub fn param_groups(&self) -> Vec<(&'static str, Vec<(String, Tensor)>)> {
+        let sorted = |vars: HashMap<String, Tensor>| {
+            let mut v: Vec<_> = vars.into_iter().collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v
+        };
+        let mut wm = self.wm_id_vs.variables();
+        if !self.variant.frozen_encoder() {
+            wm.extend(self.wm_encoder_vs.variables());
+        }
+        let mut groups = vec![("wm", sorted(wm))];
+        if let Some(lf) = &self.lf_vs {
+            groups.push(("lf", sorted(lf.variables())));
+        }
+        groups.push(("sm", sorted(self.sm_vs.variables())));
+        groups
+    }
+
+    fn stores(&self) -> impl Iterator<Item = &nn::VarStore> {
+        [Some(&self.wm_encoder_vs), Some(&self.wm_id_vs), self.lf_vs.as_ref(), Some(&self.sm_vs)].into_iter().flatten()
+    }
+
+    /// The header every file of ours carries.
+    pub(crate) fn metadata(&self, kind: &str) -> HashMap<String, String> {
+        HashMap::from([
+            ("format".to_string(), weights::FORMAT.to_string()),
+            ("kind".to_string(), kind.to_string()),
+            ("variant".to_string(), self.variant.name().to_string()),
+            ("profile".to_string(), self.profile.clone()),
+            ("architecture".to_string(), serde_json::to_string(&self.architecture).unwrap()),
+        ])
+    }
+
+    /// The weights as safetensors bytes (names sorted; header: format, variant, profile, architecture).
+    pub fn weights_to_bytes(&self) -> Vec<u8> {
+        weights::to_bytes(&self.named_variables(), self.metadata("weights"))
+    }
+
+    /// Load weights written by `weights_to_bytes` (or the weights part of a trainer state). Refuses,
+    /// changing nothing, weights of another format, variant or architecture.
+    pub fn load_weights(&mut self, bytes: &[u8]) -> Result<(), WeightsError> {
+        let file = weights::from_bytes(bytes)?;
+        self.check_header(&file)?;
+        let without_optimiser = WeightsFile {
+            metadata: HashMap::new(),
+            tensors: file.tensors.into_iter().filter(|(n, _)| !n.starts_with(super::optim::PREFIX)).collect(),
+        };
+        weights::copy_into(&self.named_variables(), &without_optimiser, "")
+    }
+
+    pub(crate) fn check_header(&self, file: &WeightsFile) -> Result<(), WeightsError> {
+        let format = file.meta("format")?;
+        if format != weights::FORMAT {
+            return Err(WeightsError::FormatVersion { expected: weights::FORMAT.into(), found: format.into() });
+        }
+        let variant = file.meta("variant")?;
+        if variant != self.variant.name() {
+            return Err(WeightsError::Variant { expected: self.variant.name().into(), found: variant.into() });
+        }
+        let theirs: Architecture = serde_json::from_str(file.meta("architecture")?)
+            .map_err(|e| WeightsError::Architecture(format!("unreadable architecture entry: {e}")))?;
+        let differences = self.architecture.differences(&theirs);
+        if !differences.is_empty() {
+            return Err(WeightsError::Architecture(differences.join("; ")));
+        }
+        Ok(())
+    }
+}
+
+/// A [1,A] f32 tensor on `device` from an action slice.
+pub(crate) fn action_row(a: &[f32], device: Device) -> Tensor {
+    Tensor::from_slice(a).view([1, -1]).to_kind(Kind::Float).to_device(device)
+}

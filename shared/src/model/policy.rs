@@ -1,0 +1,70 @@
+//! The policy (SPEC §4): K uniform candidates, scored by the self-model's expected loss bins,
+//! one sampled from π ∝ exp(β σ). RP variants, and every variant until two frames exist, act
+//! uniformly at random. All randomness comes from tch's RNG, which the caller seeds.
+
+use tch::{Kind, Tensor};
+
+use super::models::{Encoding, Models};
+use super::self_model::SelfModel;
+use crate::config::Config;
+
+#[derive(Debug, Clone)]
+pub struct Policy {
+    self_model: bool,
+    candidates: i64,
+    beta: f64,
+    action_dim: i64,
+}
+
+impl Policy {
+    pub fn new(config: &Config) -> Policy {
+        Policy {
+            self_model: config.model.variant.uses_self_model_policy(),
+            candidates: config.policy.candidates as i64,
+            beta: config.policy.beta,
+            action_dim: config.action_dim() as i64,
+        }
+    }
+
+    /// Choose a_t from the encodings of o_{t−1} (None until the history holds two frames) and o_t.
+    pub fn act(&self, models: &Models, prev: Option<&Encoding>, cur: &Encoding) -> Vec<f32> {
+        tch::no_grad(|| {
+            let action = match prev {
+                Some(prev) if self.self_model => {
+                    let candidates = self.uniform(self.candidates, models); // [K,A]
+                    candidates.get(self.choose(models, prev, cur, &candidates))
+                }
+                _ => self.uniform(1, models).get(0),
+            }; // [A]
+            Vec::<f32>::try_from(action.to_device(tch::Device::Cpu)).expect("f32 action")
+        })
+    }
+
+    /// Index of the candidate sampled from π ∝ exp(β σ) among `candidates` [K,A].
+    pub fn choose(&self, models: &Models, prev: &Encoding, cur: &Encoding, candidates: &Tensor) -> i64 {
+        let scores = score_candidates(models, prev, cur, candidates); // [K]
+        sample_boltzmann(&scores, self.beta)
+    }
+
+    fn uniform(&self, k: i64, models: &Models) -> Tensor {
+        Tensor::rand([k, self.action_dim], (Kind::Float, models.device())) * 2.0 - 1.0 // [K,A] in [−1,1)
+    }
+}
+
+/// σ for each of K candidate actions [K,A] in the state (o_{t−1}, o_t): the encodings and the
+/// action-free part of the self-model run once, the action-dependent part as one batched product.
+pub fn score_candidates(models: &Models, prev: &Encoding, cur: &Encoding, candidates: &Tensor) -> Tensor {
+    tch::no_grad(|| {
+        let sm = &models.sm;
+        let features = sm.features(&prev.sm, &cur.sm); // [1,H]
+        let part = sm.feature_part(&features); // [1,H]
+        let logits = sm.forward_candidates(&part, &candidates.to_device(models.device())); // [K,T,|C|+1]
+        SelfModel::score(&logits) // [K]
+    })
+}
+
+/// Sample an index from π ∝ exp(β·scores) (β = 0: uniform) with tch's RNG.
+pub fn sample_boltzmann(scores: &Tensor, beta: f64) -> i64 {
+    let probs = (scores.to_kind(Kind::Double) * beta).softmax(0, Kind::Double); // [K]
+    probs.multinomial(1, true).int64_value(&[0])
+}

@@ -1,0 +1,130 @@
+//! Targets and losses against values computed by hand, and the actor's per-step loss against the
+//! learner's batch loss on the same window.
+
+use tch::{Device, Kind, Tensor};
+
+use super::{max_abs_diff, random_batch, smoke};
+use crate::config::Variant;
+use crate::model::{thresh_action, thresh_loss, InverseDynamics, LatentFuture, Models, SelfModel};
+
+fn i64s(t: &Tensor) -> Vec<i64> {
+    Vec::<i64>::try_from(t.flatten(0, -1)).unwrap()
+}
+
+fn f64s(t: &Tensor) -> Vec<f64> {
+    Vec::<f64>::try_from(t.to_kind(Kind::Double).flatten(0, -1)).unwrap()
+}
+
+/// −log softmax(logits)[class], by hand.
+fn nll(logits: &[f64], class: usize) -> f64 {
+    logits.iter().map(|l| l.exp()).sum::<f64>().ln() - logits[class]
+}
+
+#[test]
+fn actions_threshold_at_plus_minus_a_tenth() {
+    let _rng = super::rng_lock();
+    let a = Tensor::from_slice(&[-0.1f32, 0.1, 0.100_000_1, -0.100_000_1, 0.0, -1.0, 1.0, 0.099_999_9]);
+    assert_eq!(i64s(&thresh_action(&a)), [0, 1, 2, 0, 1, 0, 2, 1]);
+}
+
+#[test]
+fn losses_threshold_strictly_above_each_bin() {
+    let _rng = super::rng_lock();
+    let l = Tensor::from_slice(&[0.28f32, 0.280_000_1, 0.44, 0.5, 0.0, 0.279_999_9]);
+    assert_eq!(i64s(&thresh_loss(&l, &[0.28, 0.44])), [0, 1, 1, 2, 0, 0]);
+    assert_eq!(i64s(&thresh_loss(&l, &[])), [0; 6]);
+}
+
+#[test]
+fn id_loss_is_the_mean_cross_entropy_over_action_dimensions() {
+    let _rng = super::rng_lock();
+    // One example, two dimensions: a = (−0.5, 0.5) → classes (0, 2).
+    let rows = [[1.0, 2.0, 3.0], [0.5, -1.0, 0.25]];
+    let logits = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 0.5, -1.0, 0.25]).view([1, 2, 3]);
+    let action = Tensor::from_slice(&[-0.5f32, 0.5]).view([1, 2]);
+    let expected = (nll(&rows[0], 0) + nll(&rows[1], 2)) / 2.0;
+    let got = InverseDynamics::loss(&logits, &action).double_value(&[0]);
+    assert!((got - expected).abs() < 1e-6, "L_ID {got}, by hand {expected}");
+}
+
+#[test]
+fn lf_loss_is_the_mean_squared_error_per_example() {
+    let _rng = super::rng_lock();
+    let prediction = Tensor::from_slice(&[1.0f32, 2.0, 0.0, 0.0]).view([2, 2]);
+    let target = Tensor::from_slice(&[0.0f32, 0.0, 3.0, 4.0]).view([2, 2]);
+    let got = f64s(&LatentFuture::loss(&prediction, &target));
+    assert_eq!(got, [2.5, 12.5]);
+}
+
+#[test]
+fn sm_loss_is_the_mean_cross_entropy_over_heads_of_the_loss_bins() {
+    let _rng = super::rng_lock();
+    // T = 2 heads, C = {0.28} → 2 bins; recorded losses 0.1 (bin 0) and 0.5 (bin 1).
+    let rows = [[0.3, -0.2], [1.5, 0.5]];
+    let logits = Tensor::from_slice(&[0.3f32, -0.2, 1.5, 0.5]).view([1, 2, 2]);
+    let losses = Tensor::from_slice(&[0.1f32, 0.5]).view([1, 2]);
+    let expected = (nll(&rows[0], 0) + nll(&rows[1], 1)) / 2.0;
+    let got = SelfModel::loss(&logits, &losses, &[0.28]).double_value(&[0]);
+    assert!((got - expected).abs() < 1e-6, "L_Λ {got}, by hand {expected}");
+}
+
+#[test]
+fn score_is_the_expected_bin_index_summed_over_heads() {
+    let _rng = super::rng_lock();
+    // One candidate, T = 2, three bins.
+    let rows: [[f64; 3]; 2] = [[0.0, 1.0, 2.0], [2.0, 0.0, -1.0]];
+    let logits = Tensor::from_slice(&[0.0f32, 1.0, 2.0, 2.0, 0.0, -1.0]).view([1, 2, 3]);
+    let expected: f64 = rows
+        .iter()
+        .map(|r| {
+            let z: f64 = r.iter().map(|l| l.exp()).sum();
+            r.iter().enumerate().map(|(c, l)| c as f64 * l.exp() / z).sum::<f64>()
+        })
+        .sum();
+    let got = SelfModel::score(&logits).double_value(&[0]);
+    assert!((got - expected).abs() < 1e-6, "σ {got}, by hand {expected}");
+}
+
+/// l_s from the actor's encodings equals the learner's per-example loss on the window
+/// (o_{s−2}, o_{s−1}, o_s; a_{s−2}, a_{s−1}), for the ID and the LF world model.
+#[test]
+fn step_loss_equals_the_batch_loss_of_the_same_window() {
+    let _rng = super::rng_lock();
+    for variant in [Variant::IdSp, Variant::LfSp] {
+        tch::manual_seed(3);
+        let config = smoke(variant);
+        let models = Models::new(&config, Device::Cpu);
+        let batch = random_batch(&config, 1);
+        let codes: Vec<_> = (0..3).map(|i| models.encode(&batch.frames.select(1, i))).collect();
+        let row = |t: &Tensor, i: i64| Vec::<f32>::try_from(t.select(1, i).flatten(0, -1)).unwrap();
+        let (a, m) = ([row(&batch.actions, 0), row(&batch.actions, 1)], [row(&batch.masked_actions, 0), row(&batch.masked_actions, 1)]);
+        let step = models.step_loss([&codes[0], &codes[1], &codes[2]], [&a[0], &a[1]], [&m[0], &m[1]]);
+        let losses = tch::no_grad(|| models.batch_losses(&batch));
+        let expected = match variant {
+            Variant::LfSp => losses.lf.expect("LF-SP has L_LF").double_value(&[0]),
+            _ => losses.id.double_value(&[0]),
+        };
+        assert!((step as f64 - expected).abs() < 1e-5, "{variant}: step loss {step}, batch loss {expected}");
+        assert!(step > 0.0);
+    }
+}
+
+#[test]
+fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(0);
+    for (h, w, top) in [(32, 32, 8), (64, 64, 8), (128, 170, 8 * 2 * 3)] {
+        let vs = tch::nn::VarStore::new(Device::Cpu);
+        let channels = [2, 2, 2, 2, 4, 4, 4, 4, 8, 8, 8, 8];
+        let encoder = crate::model::Encoder::new(vs.root(), &channels, 5, h, w);
+        assert_eq!(encoder.top_dim(), top, "{h}×{w}");
+        let frames = Tensor::randint(256, [2, h, w, 3], (Kind::Uint8, Device::Cpu));
+        let layers = encoder.forward_all(&frames);
+        assert_eq!(layers.len(), 13);
+        assert_eq!(layers[11].flatten(1, -1).size(), [2, top]);
+        assert_eq!(layers[12].size(), [2, 5]);
+        let (t, z) = encoder.forward(&frames);
+        assert_eq!(max_abs_diff(&t, &layers[11].flatten(1, -1)), 0.0);
+        assert_eq!(max_abs_diff(&z, &layers[12]), 0.0);
+    }
+}

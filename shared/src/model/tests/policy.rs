@@ -1,0 +1,126 @@
+//! The policy: batched scoring equals separate calls; choices follow π ∝ exp(β σ).
+
+use tch::{Device, Kind, Tensor};
+
+use super::{random_batch, smoke};
+use crate::config::Variant;
+use crate::model::{score_candidates, Models, Policy, SelfModel};
+
+#[test]
+fn batched_candidate_scores_equal_separate_calls() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(6);
+    let config = smoke(Variant::IdSp);
+    let models = Models::new(&config, Device::Cpu);
+    // Xavier leaves biases at zero; give them values so the split of the first layer is tested whole.
+    tch::no_grad(|| {
+        for (name, t) in models.sm_vs.variables() {
+            if name.ends_with(".bias") {
+                let _ = t.shallow_clone().uniform_(-0.5, 0.5);
+            }
+        }
+    });
+    let batch = random_batch(&config, 1);
+    let (prev, cur) = (models.encode(&batch.frames.select(1, 0)), models.encode(&batch.frames.select(1, 1)));
+    let candidates = Tensor::rand([16, config.action_dim() as i64], (Kind::Float, Device::Cpu)) * 2.0 - 1.0;
+    let batched = score_candidates(&models, &prev, &cur, &candidates);
+    assert_eq!(batched.size(), [16]);
+    let features = tch::no_grad(|| models.sm.features(&prev.sm, &cur.sm));
+    for k in 0..16 {
+        let one = tch::no_grad(|| SelfModel::score(&models.sm.forward(&features, &candidates.narrow(0, k, 1))));
+        let (a, b) = (batched.double_value(&[k]), one.double_value(&[0]));
+        assert!((a - b).abs() < 1e-5, "candidate {k}: batched {a}, alone {b}");
+    }
+    assert!(batched.std(false).double_value(&[]) > 0.0, "scores depend on the action");
+}
+
+/// Make σ(a) = T·sigmoid(gain·relu(a_0)) by hand: every SM weight zero except one path from a_0
+/// to the logit of bin 1 of every head.
+fn controlled_self_model(models: &Models, gain: f64) {
+    let vars = models.sm_vs.variables();
+    let hidden = models.architecture.sm_hidden;
+    tch::no_grad(|| {
+        for t in vars.values() {
+            let _ = t.shallow_clone().zero_();
+        }
+        let set = |name: &str, index: &[i64], value: f64| {
+            let _ = vars[name].shallow_clone().get(index[0]).get(index[1]).fill_(value);
+        };
+        set("sm.act0.weight", &[0, hidden], 1.0); // h0 = relu(a_0)
+        set("sm.act1.weight", &[0, 0], 1.0); // h1_0 = relu(h0_0)
+        for head in 0..models.architecture.horizon {
+            set("sm.heads.weight", &[head * 2 + 1, 0], gain); // logit(bin 1) = gain·h1_0
+        }
+    });
+}
+
+fn chi_square(counts: &[u64], probs: &[f64]) -> f64 {
+    let n: u64 = counts.iter().sum();
+    counts.iter().zip(probs).map(|(&c, &p)| (c as f64 - n as f64 * p).powi(2) / (n as f64 * p)).sum()
+}
+
+#[test]
+fn choices_follow_the_boltzmann_distribution_of_the_scores() {
+    let _rng = super::rng_lock();
+    let mut config = smoke(Variant::IdSp);
+    assert_eq!(config.policy.loss_bins.len(), 1);
+    let models = Models::new(&config, Device::Cpu);
+    controlled_self_model(&models, 1.5);
+    let a0 = [-1.0f32, 0.0, 0.3, 0.6, 1.0];
+    let a = config.action_dim();
+    let candidates = Tensor::from_slice(&a0.iter().flat_map(|&x| std::iter::once(x).chain(std::iter::repeat_n(0.7, a - 1))).collect::<Vec<_>>())
+        .view([a0.len() as i64, a as i64]);
+    let t = config.policy.horizon as f64;
+    let sigma: Vec<f64> = a0.iter().map(|&x| t / (1.0 + (-1.5 * (x.max(0.0) as f64)).exp())).collect();
+    let frame = random_batch(&config, 1).frames.select(1, 0);
+    let code = models.encode(&frame);
+
+    // 16.27 is the 0.999 quantile of χ² with 4 degrees of freedom; the seed is fixed.
+    for beta in [0.0, 1.0, 2.5] {
+        config.policy.beta = beta;
+        let policy = Policy::new(&config);
+        let weights: Vec<f64> = sigma.iter().map(|s| (beta * s).exp()).collect();
+        let z: f64 = weights.iter().sum();
+        let probs: Vec<f64> = weights.iter().map(|w| w / z).collect();
+        tch::manual_seed(7);
+        let mut counts = vec![0u64; a0.len()];
+        for _ in 0..20_000 {
+            counts[policy.choose(&models, &code, &code, &candidates) as usize] += 1;
+        }
+        let stat = chi_square(&counts, &probs);
+        assert!(stat < 16.27, "β = {beta}: counts {counts:?}, expected shares {probs:?}, χ² = {stat}");
+    }
+    // And the wrong distribution is rejected: at β = 2.5 the counts are far from uniform.
+    config.policy.beta = 2.5;
+    let policy = Policy::new(&config);
+    let mut counts = vec![0u64; a0.len()];
+    for _ in 0..20_000 {
+        counts[policy.choose(&models, &code, &code, &candidates) as usize] += 1;
+    }
+    assert!(chi_square(&counts, &[0.2; 5]) > 100.0, "β = 2.5 must not look uniform: {counts:?}");
+}
+
+#[test]
+fn acting_is_deterministic_under_a_seed_and_stays_in_range() {
+    let _rng = super::rng_lock();
+    for variant in [Variant::IdSp, Variant::IdRp] {
+        let config = smoke(variant);
+        tch::manual_seed(8);
+        let models = Models::new(&config, Device::Cpu);
+        let policy = Policy::new(&config);
+        let frames = random_batch(&config, 1).frames.select(0, 0); // [3,H,W,3]
+        let codes = models.encode(&frames);
+        let (prev, cur) = (codes.row(0), codes.row(1));
+        let run = |seed| {
+            tch::manual_seed(seed);
+            (0..5).map(|i| policy.act(&models, if i == 0 { None } else { Some(&prev) }, &cur)).collect::<Vec<_>>()
+        };
+        let (a, b) = (run(11), run(11));
+        assert_eq!(a, b, "{variant}: same seed, same actions");
+        assert_ne!(a, run(12), "{variant}: another seed, other actions");
+        for action in &a {
+            assert_eq!(action.len(), config.action_dim());
+            assert!(action.iter().all(|x| (-1.0..=1.0).contains(x)), "{action:?}");
+        }
+    }
+}

@@ -1,0 +1,348 @@
+//! The one place that opens iceoryx2 services (SPEC §5). Every process opens every service through
+//! [`Transport::open`], with sizes derived from the same config, so 16 actors fit and a process whose
+//! config disagrees gets a clear error instead of a silent mismatch.
+//!
+//! Services, each named `<transport.service_prefix>/<name>`:
+//! - `history` (pub-sub `[u8]` + [`SliceHeader`]): actors → learner, one sample per history slice;
+//!   plus an event service of the same name on which actors notify after each contribution and
+//!   which reports dead nodes.
+//! - `weights` (pub-sub `[u8]` + [`WeightsHeader`], history 1): learner → actors, newest only, so an
+//!   actor that (re)starts gets the current weights at once.
+//! - `progress` (pub-sub `[u64]` + [`ProgressHeader`], history 1): learner → actors, consumed
+//!   contributions per actor (backpressure credits); plus an event service to wake waiting actors.
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeSpecifier, AttributeVerifier};
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+use crate::wire::{ProgressHeader, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
+use crate::Config;
+
+pub type Svc = ipc::Service;
+pub type HistoryPublisher = Publisher<Svc, [u8], SliceHeader>;
+pub type HistorySubscriber = Subscriber<Svc, [u8], SliceHeader>;
+pub type WeightsPublisher = Publisher<Svc, [u8], WeightsHeader>;
+pub type WeightsSubscriber = Subscriber<Svc, [u8], WeightsHeader>;
+pub type ProgressPublisher = Publisher<Svc, [u64], ProgressHeader>;
+pub type ProgressSubscriber = Subscriber<Svc, [u64], ProgressHeader>;
+
+/// Event ids on the `history` and `progress` event services.
+pub const EVENT_DATA: usize = 1;
+pub const EVENT_NOTIFIER_DEAD: usize = 2;
+
+/// Ports beyond the configured actors: a restarted learner overlapping its dead predecessor, tools
+/// such as a bridge or a monitor.
+const SPARE_PORTS: usize = 4;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("iceoryx2 node `{name}`: {message}")]
+    Node { name: String, message: String },
+    #[error(
+        "service `{service}` could not be opened: {message}. If another run with a different config \
+         (image size, action_dim, horizon, transport.max_actors) is using the same \
+         transport.service_prefix, stop it or choose another prefix"
+    )]
+    Service { service: String, message: String },
+    #[error("port on `{service}`: {message}")]
+    Port { service: String, message: String },
+}
+
+/// Sizes of every service, derived from the config alone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sizes {
+    pub max_actors: usize,
+    pub max_nodes: usize,
+    /// Per publisher→subscriber queue on `history`: every slice an actor may have in flight.
+    pub history_buffer: usize,
+    pub slice_payload: usize,
+    pub progress_len: usize,
+}
+
+impl Sizes {
+    pub fn new(config: &Config) -> Self {
+        let max_actors = config.transport.max_actors;
+        Sizes {
+            max_actors,
+            max_nodes: max_actors + SPARE_PORTS + 2,
+            history_buffer: config.transport.max_in_flight * config.slices_per_actor() + 1,
+            slice_payload: SliceLayout::new(config).payload_len(),
+            progress_len: 2 * max_actors,
+        }
+    }
+}
+
+/// A process's node and the factories of every service, opened with the same sizes everywhere.
+pub struct Transport {
+    pub node: Node<Svc>,
+    pub sizes: Sizes,
+    prefix: String,
+    history: publish_subscribe::PortFactory<Svc, [u8], SliceHeader>,
+    history_events: event::PortFactory<Svc>,
+    weights: publish_subscribe::PortFactory<Svc, [u8], WeightsHeader>,
+    progress: publish_subscribe::PortFactory<Svc, [u64], ProgressHeader>,
+    progress_events: event::PortFactory<Svc>,
+}
+
+impl std::fmt::Debug for Transport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Transport").field("prefix", &self.prefix).field("sizes", &self.sizes).finish()
+    }
+}
+
+fn service_name(prefix: &str, name: &str) -> Result<ServiceName, TransportError> {
+    let full = format!("{prefix}/{name}");
+    full.as_str()
+        .try_into()
+        .map_err(|e| TransportError::Service { service: full.clone(), message: format!("invalid name: {e:?}") })
+}
+
+fn attributes(config: &Config) -> Vec<(&'static str, String)> {
+    let p = &config.playroom;
+    vec![
+        ("format_version", FORMAT_VERSION.to_string()),
+        ("image", format!("{}x{}", p.image_height, p.image_width)),
+        ("action_dim", config.action_dim().to_string()),
+        ("horizon", config.policy.horizon.to_string()),
+        ("max_actors", config.transport.max_actors.to_string()),
+    ]
+}
+
+/// iceoryx2's defaults, given explicitly: every process then agrees without a config file, and
+/// none logs the "no config file was loaded" warning.
+fn iceoryx_config() -> &'static iceoryx2::config::Config {
+    static CONFIG: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(iceoryx2::config::Config::default)
+}
+
+/// Remove iceoryx2's node-counter segment once no node of any process is left on this machine.
+/// iceoryx2 keeps that one segment (`/dev/shm/iox2_*.global_mgmt`) on purpose; a stopped run should
+/// leave nothing behind. Returns true if it removed it.
+pub fn remove_idle_global_segment() -> bool {
+    let mut nodes = 0;
+    let _ = Node::<Svc>::list(iceoryx_config(), |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    });
+    if nodes > 0 {
+        return false;
+    }
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else { return false };
+    let mut removed = false;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with("iox2_") && name.ends_with(".global_mgmt") {
+            removed |= std::fs::remove_file(e.path()).is_ok();
+        }
+    }
+    removed
+}
+
+impl Transport {
+    /// Create this process's node (named e.g. `actor-3` or `learner`) and open every service.
+    /// Opening also removes the resources of processes that died without cleaning up.
+    pub fn open(config: &Config, node_name: &str) -> Result<Transport, TransportError> {
+        let node_err = |message: String| TransportError::Node { name: node_name.to_string(), message };
+        let name: NodeName = node_name.try_into().map_err(|e| node_err(format!("invalid name: {e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(iceoryx_config())
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Svc>()
+            .map_err(|e| node_err(format!("{e:?}")))?;
+        let sizes = Sizes::new(config);
+        let prefix = config.transport.service_prefix.clone();
+
+        // The layout the payloads follow is stored with the service; an opener with another layout
+        // fails with IncompatibleAttributes rather than exchanging slices it would refuse.
+        let mut spec = AttributeSpecifier::new();
+        let mut verify = AttributeVerifier::new();
+        for (key, value) in attributes(config) {
+            let (k, v) = (key.try_into().expect("short key"), value.as_str().try_into().expect("short value"));
+            spec = spec.define(&k, &v).expect("few attributes");
+            verify = verify.require(&k, &v).expect("few attributes");
+        }
+        let _ = spec; // open_or_create defines the required attributes when it creates the service
+
+        let svc_err = |service: &str, e: &dyn std::fmt::Debug| TransportError::Service {
+            service: format!("{prefix}/{service}"),
+            message: format!("{e:?}"),
+        };
+        let history = node
+            .service_builder(&service_name(&prefix, "history")?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<SliceHeader>()
+            .payload_alignment(Alignment::new(8).expect("power of two"))
+            .max_publishers(sizes.max_actors + SPARE_PORTS)
+            .max_subscribers(SPARE_PORTS)
+            .max_nodes(sizes.max_nodes)
+            .subscriber_max_buffer_size(sizes.history_buffer)
+            .subscriber_max_borrowed_samples(2)
+            .history_size(0)
+            // Training data is never overwritten; actors use DiscardData so a full or dead learner
+            // never blocks them (crates.md pitfall 5), and credits keep the queues from filling.
+            .enable_safe_overflow(false)
+            .open_or_create_with_attributes(&verify)
+            .map_err(|e| svc_err("history", &e))?;
+        let history_events = Self::events(&node, &prefix, "history", &sizes)?;
+        let weights = node
+            .service_builder(&service_name(&prefix, "weights")?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<WeightsHeader>()
+            .payload_alignment(Alignment::new(8).expect("power of two"))
+            .max_publishers(SPARE_PORTS)
+            .max_subscribers(sizes.max_actors + SPARE_PORTS)
+            .max_nodes(sizes.max_nodes)
+            .subscriber_max_buffer_size(1)
+            .subscriber_max_borrowed_samples(1)
+            .history_size(1)
+            .enable_safe_overflow(true)
+            .open_or_create_with_attributes(&verify)
+            .map_err(|e| svc_err("weights", &e))?;
+        let progress = node
+            .service_builder(&service_name(&prefix, "progress")?)
+            .publish_subscribe::<[u64]>()
+            .user_header::<ProgressHeader>()
+            .max_publishers(SPARE_PORTS)
+            .max_subscribers(sizes.max_actors + SPARE_PORTS)
+            .max_nodes(sizes.max_nodes)
+            .subscriber_max_buffer_size(1)
+            .subscriber_max_borrowed_samples(1)
+            .history_size(1)
+            .enable_safe_overflow(true)
+            .open_or_create_with_attributes(&verify)
+            .map_err(|e| svc_err("progress", &e))?;
+        let progress_events = Self::events(&node, &prefix, "progress", &sizes)?;
+        Ok(Transport { node, sizes, prefix, history, history_events, weights, progress, progress_events })
+    }
+
+    fn events(node: &Node<Svc>, prefix: &str, name: &str, sizes: &Sizes) -> Result<event::PortFactory<Svc>, TransportError> {
+        node.service_builder(&service_name(prefix, name)?)
+            .event()
+            .max_notifiers(sizes.max_actors + SPARE_PORTS)
+            .max_listeners(sizes.max_actors + SPARE_PORTS)
+            .max_nodes(sizes.max_nodes)
+            .notifier_dead_event(EventId::new(EVENT_NOTIFIER_DEAD))
+            .open_or_create()
+            .map_err(|e| TransportError::Service { service: format!("{prefix}/{name} (event)"), message: format!("{e:?}") })
+    }
+
+    fn port_err(&self, service: &str, e: &dyn std::fmt::Debug) -> TransportError {
+        TransportError::Port { service: format!("{}/{service}", self.prefix), message: format!("{e:?}") }
+    }
+
+    /// An actor's slice publisher: one slice per sample; drops rather than blocks when the learner's
+    /// queue is full or the learner is gone.
+    pub fn history_publisher(&self) -> Result<HistoryPublisher, TransportError> {
+        self.history
+            .publisher_builder()
+            .initial_max_slice_len(self.sizes.slice_payload)
+            .allocation_strategy(AllocationStrategy::Static)
+            .max_loaned_samples(2)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| self.port_err("history", &e))
+    }
+
+    pub fn history_subscriber(&self) -> Result<HistorySubscriber, TransportError> {
+        self.history.subscriber_builder().create().map_err(|e| self.port_err("history", &e))
+    }
+
+    pub fn history_notifier(&self) -> Result<Notifier<Svc>, TransportError> {
+        self.history_events
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_DATA))
+            .create()
+            .map_err(|e| self.port_err("history (event)", &e))
+    }
+
+    pub fn history_listener(&self) -> Result<Listener<Svc>, TransportError> {
+        self.history_events.listener_builder().create().map_err(|e| self.port_err("history (event)", &e))
+    }
+
+    /// The learner's weight publisher, sized for blobs of `max_len` bytes. Preallocation is capped:
+    /// subscribers copy weights out at once, so a handful of chunks suffices (crates.md pitfall 4).
+    pub fn weights_publisher(&self, max_len: usize) -> Result<WeightsPublisher, TransportError> {
+        self.weights
+            .publisher_builder()
+            .initial_max_slice_len(max_len)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(1)
+            .override_sample_preallocation(|_| 4)
+            .create()
+            .map_err(|e| self.port_err("weights", &e))
+    }
+
+    pub fn weights_subscriber(&self) -> Result<WeightsSubscriber, TransportError> {
+        self.weights.subscriber_builder().create().map_err(|e| self.port_err("weights", &e))
+    }
+
+    pub fn progress_publisher(&self) -> Result<ProgressPublisher, TransportError> {
+        self.progress
+            .publisher_builder()
+            .initial_max_slice_len(self.sizes.progress_len)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| self.port_err("progress", &e))
+    }
+
+    pub fn progress_subscriber(&self) -> Result<ProgressSubscriber, TransportError> {
+        self.progress.subscriber_builder().create().map_err(|e| self.port_err("progress", &e))
+    }
+
+    pub fn progress_notifier(&self) -> Result<Notifier<Svc>, TransportError> {
+        self.progress_events
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_DATA))
+            .create()
+            .map_err(|e| self.port_err("progress (event)", &e))
+    }
+
+    pub fn progress_listener(&self) -> Result<Listener<Svc>, TransportError> {
+        self.progress_events.listener_builder().create().map_err(|e| self.port_err("progress (event)", &e))
+    }
+
+    /// Publishers currently registered on `history` (alive actors, after dead-node cleanup).
+    pub fn history_publishers(&self) -> usize {
+        self.history.dynamic_config().number_of_publishers()
+    }
+
+    /// Remove what processes that died without cleaning up left behind, and report how many.
+    pub fn cleanup_dead_nodes(&self) -> usize {
+        self.node.try_cleanup_dead_nodes().cleanups as usize
+    }
+
+    /// Names of the alive nodes on this machine that start with `prefix` (e.g. `actor-`).
+    pub fn alive_nodes(&self, prefix: &str) -> Vec<String> {
+        let mut names = Vec::new();
+        let _ = Node::<Svc>::list(self.node.config(), |state| {
+            if let NodeState::Alive(view) = state
+                && let Some(details) = view.details().as_ref()
+            {
+                let name = details.name().to_string();
+                if name.starts_with(prefix) {
+                    names.push(name);
+                }
+            }
+            CallbackProgression::Continue
+        });
+        names
+    }
+
+    /// Let publishers with history (weights, progress) reach subscribers that appeared since their
+    /// last send; a restarted actor otherwise waits for the next update.
+    pub fn deliver_history(publisher: &impl iceoryx2::port::update_connections::UpdateConnections) {
+        let _ = publisher.update_connections();
+    }
+
+    /// True once SIGTERM or SIGINT has been received (iceoryx2 installs the handlers).
+    pub fn termination_requested(&self) -> bool {
+        self.node.wait(std::time::Duration::ZERO).is_err()
+    }
+}

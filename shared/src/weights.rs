@@ -1,0 +1,111 @@
+//! Model weights (and the learner's optimiser state) as safetensors bytes: tensor names sorted,
+//! f32 little-endian, and a metadata header naming the format, variant, profile and architecture,
+//! so a loader can refuse weights of another shape or variant with an error that says what differs
+//! — and a trained encoder opens in PyTorch as it is (`safetensors.torch.load`).
+
+use std::collections::{BTreeMap, HashMap};
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use tch::{Device, Kind, Tensor};
+
+/// The `format` entry of every file we write; bump it when the layout changes.
+pub const FORMAT: &str = "playroom-weights-1";
+
+#[derive(Debug, thiserror::Error)]
+pub enum WeightsError {
+    #[error("not a safetensors weights file: {0}")]
+    Format(String),
+    #[error("weights header lacks the `{0}` entry")]
+    MissingMetadata(&'static str),
+    #[error("weights are format `{found}`, expected `{expected}`")]
+    FormatVersion { expected: String, found: String },
+    #[error("weights are for variant {found}, but this model is {expected}")]
+    Variant { expected: String, found: String },
+    #[error("weights architecture differs from this model's: {0}")]
+    Architecture(String),
+    #[error("weights lack tensor `{0}`")]
+    MissingTensor(String),
+    #[error("weights hold tensor `{0}`, which this model does not have")]
+    UnexpectedTensor(String),
+    #[error("tensor `{name}` has shape {found:?}, but this model expects {expected:?}")]
+    Shape { name: String, expected: Vec<i64>, found: Vec<i64> },
+    #[error("tensor `{name}` is {found}, expected F32")]
+    Dtype { name: String, found: String },
+}
+
+/// A decoded file: its metadata and its tensors (on the CPU), by name.
+#[derive(Debug)]
+pub struct WeightsFile {
+    pub metadata: HashMap<String, String>,
+    pub tensors: BTreeMap<String, Tensor>,
+}
+
+impl WeightsFile {
+    /// A metadata entry, or the error naming it.
+    pub fn meta(&self, key: &'static str) -> Result<&str, WeightsError> {
+        self.metadata.get(key).map(String::as_str).ok_or(WeightsError::MissingMetadata(key))
+    }
+}
+
+/// Serialise named f32 tensors (any device) with a metadata header. The names must be unique.
+pub fn to_bytes(tensors: &[(String, Tensor)], metadata: HashMap<String, String>) -> Vec<u8> {
+    let raw: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+        .iter()
+        .map(|(name, t)| {
+            let t = t.detach().to_device(Device::Cpu).to_kind(Kind::Float).contiguous();
+            let numel = t.numel();
+            let mut bytes = vec![0u8; 4 * numel];
+            t.copy_data_u8(&mut bytes, numel);
+            let shape = t.size().iter().map(|&d| d as usize).collect();
+            (name.clone(), shape, bytes)
+        })
+        .collect();
+    let views = raw.iter().map(|(name, shape, bytes)| {
+        let view = TensorView::new(Dtype::F32, shape.clone(), bytes).expect("shape matches the bytes");
+        (name.as_str(), view)
+    });
+    // safetensors sorts by dtype, then name; all ours are F32, so the file is sorted by name.
+    safetensors::serialize(views, Some(metadata)).expect("f32 tensors always serialise")
+}
+
+/// Parse a file written by `to_bytes` (or by `safetensors.torch.save`, with metadata).
+pub fn from_bytes(bytes: &[u8]) -> Result<WeightsFile, WeightsError> {
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
+    let metadata = header.metadata().clone().unwrap_or_default();
+    let file = SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
+    let mut tensors = BTreeMap::new();
+    for (name, view) in file.tensors() {
+        if view.dtype() != Dtype::F32 {
+            return Err(WeightsError::Dtype { name, found: format!("{:?}", view.dtype()) });
+        }
+        let shape: Vec<i64> = view.shape().iter().map(|&d| d as i64).collect();
+        tensors.insert(name, Tensor::from_data_size(view.data(), &shape, Kind::Float));
+    }
+    Ok(WeightsFile { metadata, tensors })
+}
+
+/// Copy `file`'s tensors whose names start with `prefix` (prefix stripped) into `targets`, which
+/// must match them one to one in name and shape. Checks everything before changing anything.
+pub fn copy_into(targets: &[(String, Tensor)], file: &WeightsFile, prefix: &str) -> Result<(), WeightsError> {
+    let source: BTreeMap<&str, &Tensor> = file
+        .tensors
+        .iter()
+        .filter_map(|(name, t)| name.strip_prefix(prefix).map(|n| (n, t)))
+        .collect();
+    for (name, target) in targets {
+        let found = source.get(name.as_str()).ok_or_else(|| WeightsError::MissingTensor(format!("{prefix}{name}")))?;
+        if found.size() != target.size() {
+            return Err(WeightsError::Shape { name: format!("{prefix}{name}"), expected: target.size(), found: found.size() });
+        }
+    }
+    let known: std::collections::HashSet<&str> = targets.iter().map(|(n, _)| n.as_str()).collect();
+    if let Some(extra) = source.keys().find(|n| !known.contains(*n)) {
+        return Err(WeightsError::UnexpectedTensor(format!("{prefix}{extra}")));
+    }
+    tch::no_grad(|| {
+        for (name, target) in targets {
+            target.shallow_clone().copy_(source[name.as_str()]);
+        }
+    });
+    Ok(())
+}
