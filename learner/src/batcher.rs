@@ -125,6 +125,11 @@ impl Batcher {
         Ok(())
     }
 
+    /// True if this header comes from an actor process the batcher has not seen before.
+    pub fn is_new_incarnation(&self, header: &SliceHeader) -> bool {
+        self.slots.get(header.actor_id as usize).is_some_and(|s| s.incarnation != header.incarnation)
+    }
+
     /// Slices queued over all actors.
     pub fn queued(&self) -> usize {
         self.slots.iter().map(|s| s.queue.len()).sum()

@@ -194,6 +194,15 @@ impl Learner {
     /// Move every received slice into the batcher (or refuse it).
     fn receive(&mut self) -> Result<()> {
         while let Some(sample) = self.ports.subscriber.receive().context("receiving slices")? {
+            let header = sample.user_header();
+            if self.batcher.is_new_incarnation(header) && header.format_version == FORMAT_VERSION {
+                tracing::info!(
+                    actor = header.actor_id,
+                    slice_policy_version = header.policy_version,
+                    policy_version = self.policy_version(),
+                    "actor joined"
+                );
+            }
             if let Err(e) = self.batcher.accept(sample.user_header(), sample.payload()) {
                 let refused = self.batcher.refused.total();
                 if refused.is_power_of_two() {

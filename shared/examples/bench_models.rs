@@ -89,11 +89,16 @@ fn update_ms(config: &Config, updates: usize) -> f64 {
     })
 }
 
-fn pytorch_ms(config: &Config, updates: usize) -> anyhow::Result<f64> {
+/// `same_malloc`: give the Python process the allocator setting `init_torch` gives ours.
+fn pytorch_ms(config: &Config, updates: usize, same_malloc: bool) -> anyhow::Result<f64> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let arch = serde_json::to_string(&model::Architecture::from_config(config))?;
     let bins: Vec<String> = config.policy.loss_bins.iter().map(f64::to_string).collect();
-    let out = std::process::Command::new(root.join(".venv/bin/python"))
+    let mut command = std::process::Command::new(root.join(".venv/bin/python"));
+    if same_malloc {
+        command.env("MALLOC_MMAP_MAX_", "0").env("MALLOC_TRIM_THRESHOLD_", i32::MAX.to_string());
+    }
+    let out = command
         .arg(root.join("scripts/bench_pytorch.py"))
         .args(["--arch", &arch, "--variant", config.model.variant.name(), "--bins", &bins.join(",")])
         .args(["--batch", &config.training.batch_size.to_string(), "--threads", "1", "--iters", &updates.to_string()])
@@ -139,10 +144,13 @@ fn main() -> anyhow::Result<()> {
         let ours = update_ms(&config, args.updates);
         println!("learner update, batch {} (ours, tch):                      {ours:8.1} ms", config.training.batch_size);
         if !args.no_pytorch {
-            match pytorch_ms(&config, args.updates) {
-                Ok(theirs) => {
-                    println!("learner update, batch {} (PyTorch):                        {theirs:8.1} ms", config.training.batch_size);
-                    println!("ratio ours / PyTorch:                                       {:8.3}", ours / theirs);
+            match pytorch_ms(&config, args.updates, false).and_then(|a| Ok((a, pytorch_ms(&config, args.updates, true)?))) {
+                Ok((stock, tuned)) => {
+                    let b = config.training.batch_size;
+                    println!("learner update, batch {b} (PyTorch, stock malloc):          {stock:8.1} ms");
+                    println!("learner update, batch {b} (PyTorch, our malloc setting):    {tuned:8.1} ms");
+                    println!("ratio ours / PyTorch stock:                                 {:8.3}", ours / stock);
+                    println!("ratio ours / PyTorch with our malloc setting:               {:8.3}", ours / tuned);
                 }
                 Err(e) => println!("PyTorch comparison unavailable: {e:#}"),
             }

@@ -11,7 +11,7 @@ use rapier3d::glamx::{Quat, Vec3};
 use rapier3d::math::Pose;
 use shared::config::PlayroomConfig;
 
-use super::{N_SHAPES, Playroom, SHAPE_NAMES, ShapeMesh};
+use super::{Playroom, SHAPE_NAMES, ShapeMesh};
 
 const CUBE: usize = 4;
 
@@ -239,25 +239,25 @@ fn same_seed_same_frames_different_seed_different_frames() {
 fn object_blue_is_at_the_centroid_and_nowhere_when_nothing_is_in_view() {
     let cfg = smoke();
     let w = cfg.image_width as usize;
-    for shape in 0..N_SHAPES {
+    for (shape, name) in SHAPE_NAMES.iter().enumerate() {
         let mut p = playroom(&cfg, 6, Some(shape));
         p.place_agent(0.0, 1.0, 0.3);
         p.place_object_ahead(0, 1.0);
         let truth = p.ground_truth().objects[0];
-        assert_eq!(truth.in_view, 1, "{}", SHAPE_NAMES[shape]);
+        assert_eq!(truth.in_view, 1, "{}", name);
         let (cx, cy) = (truth.centroid[0].round() as usize, truth.centroid[1].round() as usize);
         let near = (cy.saturating_sub(1)..=cy + 1).flat_map(|y| (cx.saturating_sub(1)..=cx + 1).map(move |x| (x, y)));
         let blue = near.filter(|&(x, y)| x < w && y < w).any(|(x, y)| is_object_blue(&p.frame()[(y * w + x) * 3..][..3]));
-        assert!(blue, "{}: no object blue near centroid {:?}", SHAPE_NAMES[shape], truth.centroid);
+        assert!(blue, "{}: no object blue near centroid {:?}", name, truth.centroid);
         let blue_pixels = p.frame().chunks_exact(3).filter(|px| is_object_blue(px)).count() as u32;
-        assert_eq!(blue_pixels, truth.visible_pixels, "{}: blue pixels vs id pass", SHAPE_NAMES[shape]);
+        assert_eq!(blue_pixels, truth.visible_pixels, "{}: blue pixels vs id pass", name);
 
         // Behind the agent: nothing blue in the whole frame.
         p.place_agent(0.0, 1.0, 0.3 + PI);
         let truth = p.ground_truth().objects[0];
         assert_eq!((truth.visible_pixels, truth.in_view), (0, 0));
         assert_eq!(truth.centroid, [-1.0, -1.0]);
-        assert!(!p.frame().chunks_exact(3).any(is_object_blue), "{}: blue with nothing in view", SHAPE_NAMES[shape]);
+        assert!(!p.frame().chunks_exact(3).any(is_object_blue), "{}: blue with nothing in view", name);
     }
 }
 
@@ -265,27 +265,27 @@ fn object_blue_is_at_the_centroid_and_nowhere_when_nothing_is_in_view() {
 fn every_shape_renders_and_rests_on_the_floor() {
     let cfg = smoke();
     let zero_steps = 60;
-    for shape in 0..N_SHAPES {
+    for (shape, name) in SHAPE_NAMES.iter().enumerate() {
         let mesh = ShapeMesh::new(shape);
         let size = mesh.half_extents().max_element() * 2.0;
-        assert!((0.3..=0.65).contains(&size), "{}: {size} m across", SHAPE_NAMES[shape]);
+        assert!((0.3..=0.65).contains(&size), "{}: {size} m across", name);
         let mut p = playroom(&cfg, 8, Some(shape));
         p.place_agent(0.0, 1.0, 0.0);
         p.place_object_ahead(0, 1.0);
         let truth = p.ground_truth().objects[0];
-        assert!(truth.visible_pixels >= cfg.min_visible_pixels, "{}: {truth:?}", SHAPE_NAMES[shape]);
+        assert!(truth.visible_pixels >= cfg.min_visible_pixels, "{}: {truth:?}", name);
         // Drop it from 1 m, tilted, away from the agent, and let it settle.
         let tilt = Quat::from_euler(rapier3d::glamx::EulerRot::XYZ, 0.7, 0.3, 1.1);
         p.place_object(0, Pose::from_parts(Vec3::new(-1.0, 1.0, -1.0), tilt));
         let zero = vec![0.0; p.action_dim()];
         for _ in 0..zero_steps {
-            assert!(!p.step(&zero).new_scene, "{}: left the room", SHAPE_NAMES[shape]);
+            assert!(!p.step(&zero).new_scene, "{}: left the room", name);
         }
         let (pose, v, _) = p.object_state(0);
         let lowest = mesh.points.iter().map(|q| (pose.rotation * *q + pose.translation).y).fold(f32::MAX, f32::min);
-        assert!(pose.translation.y > 0.0 && lowest > -0.02, "{}: lowest point {lowest}", SHAPE_NAMES[shape]);
-        assert!(lowest < 0.02, "{}: floating, lowest point {lowest}", SHAPE_NAMES[shape]);
-        assert!(v.length() < 0.05, "{}: still moving at {v} after {zero_steps} steps", SHAPE_NAMES[shape]);
+        assert!(pose.translation.y > 0.0 && lowest > -0.02, "{}: lowest point {lowest}", name);
+        assert!(lowest < 0.02, "{}: floating, lowest point {lowest}", name);
+        assert!(v.length() < 0.05, "{}: still moving at {v} after {zero_steps} steps", name);
     }
 }
 

@@ -32,13 +32,13 @@ pub fn shapes(args: &ShapesArgs) -> anyhow::Result<()> {
     let (w, h) = (config.image_width, config.image_height);
     let rows = (N_SHAPES as u32).div_ceil(COLUMNS);
     let mut sheet = image::RgbImage::new(w * COLUMNS, h * rows);
-    for shape in 0..N_SHAPES {
+    for (shape, name) in SHAPE_NAMES.iter().enumerate() {
         let mut playroom = Playroom::new(&config, shape as u64, Some(shape)).context("building the playroom")?;
         // Face the room's centre from a point well inside, so a wall forms the background.
         playroom.place_agent(0.0, config.room_size / 4.0, 0.0);
         playroom.place_object_ahead(0, args.distance);
         let truth = playroom.ground_truth().objects[0];
-        println!("{shape:2} {:18} visible pixels {}", SHAPE_NAMES[shape], truth.visible_pixels);
+        println!("{shape:2} {name:18} visible pixels {}", truth.visible_pixels);
         let tile = image::RgbImage::from_raw(w, h, playroom.frame().to_vec()).context("frame size")?;
         let (col, row) = (shape as u32 % COLUMNS, shape as u32 / COLUMNS);
         image::imageops::replace(&mut sheet, &tile, (col * w) as i64, (row * h) as i64);

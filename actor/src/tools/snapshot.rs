@@ -44,7 +44,7 @@ pub fn snapshot(args: &SnapshotArgs) -> anyhow::Result<()> {
     tracing::info!(adapter = %playroom.adapter_name(), "snapshot");
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     // A separate stream from the playroom's, so the policy does not shift the scene draws.
-    let mut policy = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed_0f_a0_11c7);
+    let mut policy = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed_0fa0_11c7);
     let mut entries = Vec::with_capacity(args.steps);
     for step in 0..args.steps {
         let path = args.out.join(format!("frame_{step:05}.png"));

@@ -23,10 +23,34 @@ pub use trainer::{Batch, BatchLosses, TrainLosses, Trainer};
 pub use world_model::{InverseDynamics, LatentFuture, WorldModel};
 
 /// Set libtorch's intra-op thread count for this process (actors: `policy.threads`, the learner:
-/// `training.threads`). Call once, early, before any tensor work.
+/// `training.threads`) and keep freed memory in the process. Call once, early, before any tensor work.
+///
+/// Why the allocator: libtorch's CPU tensors come from malloc, and glibc serves every block above
+/// 32 MiB with a fresh mmap and unmaps it on free, so each update page-faults its activations in
+/// again (at the paper profile 40% of an update was kernel time). Serving all blocks from the heap
+/// and never trimming it made one paper-profile update 1.6× faster; the cost is that the process
+/// keeps its peak memory.
 pub fn init_torch(threads: usize) {
     tch::set_num_threads(threads.max(1) as i32);
+    keep_freed_memory();
 }
+
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn keep_freed_memory() {
+    unsafe extern "C" {
+        fn mallopt(param: i32, value: i32) -> i32;
+    }
+    const M_TRIM_THRESHOLD: i32 = -1;
+    const M_MMAP_MAX: i32 = -4;
+    // SAFETY: mallopt only changes glibc malloc tuning parameters; it is safe to call at any time.
+    unsafe {
+        mallopt(M_MMAP_MAX, 0);
+        mallopt(M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}
 
 /// Parse a config device name: `cpu`, `cuda` (device 0) or `cuda:N`.
 pub fn device(name: &str) -> tch::Device {

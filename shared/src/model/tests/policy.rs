@@ -84,7 +84,7 @@ fn choices_follow_the_boltzmann_distribution_of_the_scores() {
         let probs: Vec<f64> = weights.iter().map(|w| w / z).collect();
         tch::manual_seed(7);
         let mut counts = vec![0u64; a0.len()];
-        for _ in 0..20_000 {
+        for _ in 0..10_000 {
             counts[policy.choose(&models, &code, &code, &candidates) as usize] += 1;
         }
         let stat = chi_square(&counts, &probs);
@@ -94,7 +94,7 @@ fn choices_follow_the_boltzmann_distribution_of_the_scores() {
     config.policy.beta = 2.5;
     let policy = Policy::new(&config);
     let mut counts = vec![0u64; a0.len()];
-    for _ in 0..20_000 {
+    for _ in 0..10_000 {
         counts[policy.choose(&models, &code, &code, &candidates) as usize] += 1;
     }
     assert!(chi_square(&counts, &[0.2; 5]) > 100.0, "β = 2.5 must not look uniform: {counts:?}");

@@ -1,0 +1,182 @@
+//! The running system (SPEC §5) with real processes: `learner launch` starting a learner and four
+//! actors on the smoke profile, over real iceoryx2, then faults injected with kill -9.
+
+use std::time::Duration;
+
+use crate::util::*;
+
+const LONG: Duration = Duration::from_secs(180);
+
+/// Lines of a log that carry `message`, as maps of their `key=value` fields.
+fn log_events(text: &str, message: &str) -> Vec<std::collections::HashMap<String, String>> {
+    text.lines()
+        .filter(|l| l.contains(message))
+        .map(|l| {
+            l.split_whitespace()
+                .filter_map(|w| w.split_once('='))
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn field(e: &std::collections::HashMap<String, String>, k: &str) -> u64 {
+    e.get(k).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("no numeric field {k} in {e:?}"))
+}
+
+/// Stop a launcher with SIGTERM and check it leaves no process or iceoryx2 file behind.
+fn stop_and_check_clean(mut launcher: std::process::Child, known_children: &[u32], shm_before: &std::collections::BTreeSet<String>) {
+    let mut all: Vec<u32> = known_children.to_vec();
+    all.extend(children(launcher.id()).into_iter().map(|(p, _)| p));
+    signal(launcher.id(), "TERM");
+    let status = wait_exit(&mut launcher, Duration::from_secs(60));
+    assert!(status.success(), "launcher exited with {status}");
+    for pid in all {
+        assert!(!alive(pid), "child process {pid} outlived the launcher");
+    }
+    let leaked: Vec<_> = shm_files().difference(shm_before).cloned().collect();
+    assert!(leaked.is_empty(), "iceoryx2 files left in /dev/shm: {leaked:?}");
+}
+
+#[test]
+fn four_actors_and_a_learner_train_until_max_updates_and_leave_nothing_behind() {
+    let _serial = serial();
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    // A higher learning rate than the paper's so the smoke model's loss visibly falls in seconds.
+    let mut launcher = launch(&run, "it-train", &["training.max_updates=200", "training.learning_rate=1e-3"]);
+    let mut seen = Vec::new();
+    wait_for(LONG, "4 actors and a learner", || {
+        seen = children(launcher.id()).into_iter().map(|(p, _)| p).collect();
+        seen.len() == 5
+    });
+    let status = wait_exit(&mut launcher, LONG);
+    assert!(status.success(), "launch exited with {status}; learner log:\n{}", log(&run, "learner"));
+
+    let rows = metrics(&run);
+    let updates = column(&rows, "update");
+    assert_eq!(updates.len(), 200, "one metrics row per update");
+    assert_eq!(updates.last().copied(), Some(200.0));
+    let loss = column(&rows, "loss_id");
+    let first: f64 = loss[..30].iter().sum::<f64>() / 30.0;
+    let last: f64 = loss[loss.len() - 30..].iter().sum::<f64>() / 30.0;
+    assert!(last < first - 0.02, "world-model loss did not fall: first 30 mean {first:.4}, last 30 mean {last:.4}");
+    assert_eq!(column(&rows, "actors_alive").last().copied(), Some(4.0));
+    assert!(column(&rows, "env_steps").last().unwrap() >= &(200.0 * 8.0 / 2.0 * 3.0 * 0.9), "env steps per update follow gather_per_batch");
+    assert!(run.join("config.toml").exists() && run.join("tb").is_dir());
+    assert!(!shared::Config::load(&run.join("config.toml"), &[]).unwrap().transport.service_prefix.is_empty());
+
+    for pid in seen {
+        assert!(!alive(pid), "child {pid} outlived the launcher");
+    }
+    let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
+    assert!(leaked.is_empty(), "iceoryx2 files left in /dev/shm: {leaked:?}");
+}
+
+#[test]
+fn a_killed_actor_is_restarted_and_rejoins_with_current_weights() {
+    let _serial = serial();
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let launcher = launch(&run, "it-kill-actor", &[]);
+    wait_for(LONG, "30 updates", || metrics(&run).len() >= 30);
+    let victim = child_matching(launcher.id(), &["actor", "--id 1"]).expect("actor 1 is running");
+    let before = metrics(&run).len();
+    signal(victim, "KILL");
+
+    // The launcher notices, reaps and restarts it; the learner keeps training meanwhile.
+    let mut restarted = 0;
+    wait_for(LONG, "actor 1 restarted", || {
+        restarted = child_matching(launcher.id(), &["actor", "--id 1"]).unwrap_or(victim);
+        restarted != victim
+    });
+    let mut joined = Vec::new();
+    wait_for(LONG, "the restarted actor's slices", || {
+        joined = log_events(&log(&run, "learner"), "actor joined").into_iter().filter(|e| field(e, "actor") == 1).collect();
+        joined.len() >= 2
+    });
+    wait_for(LONG, "training to continue", || metrics(&run).len() >= before + 40);
+    let rejoin = joined.last().unwrap();
+    let (slice_version, learner_version) = (field(rejoin, "slice_policy_version"), field(rejoin, "policy_version"));
+    assert!(slice_version >= before as u64, "the restarted actor acted with stale weights v{slice_version} (training was at {before})");
+    assert!(learner_version - slice_version <= 3, "rejoined with v{slice_version} while the learner was at v{learner_version}");
+    stop_and_check_clean(launcher, &[victim, restarted], &shm_before);
+}
+
+#[test]
+fn a_killed_learner_resumes_from_its_checkpoint_and_actors_carry_on() {
+    let _serial = serial();
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let launcher = launch(&run, "it-kill-learner", &["training.checkpoint_every=5"]);
+    wait_for(LONG, "40 updates", || metrics(&run).len() >= 40);
+    let learner = child_matching(launcher.id(), &["learner", " run "]).expect("learner is running");
+    let actors: Vec<u32> = children(launcher.id()).into_iter().filter(|(_, c)| c.contains("actor")).map(|(p, _)| p).collect();
+    signal(learner, "KILL");
+    let killed_at = column(&metrics(&run), "update").last().copied().unwrap() as u64;
+
+    let mut resumed = Vec::new();
+    wait_for(LONG, "the learner to resume", || {
+        resumed = log_events(&log(&run, "learner"), "resumed");
+        !resumed.is_empty()
+    });
+    let from = field(&resumed[0], "policy_version");
+    assert!(from <= killed_at && from + 5 >= killed_at, "resumed from v{from}, killed at v{killed_at} with checkpoints every 5");
+    wait_for(LONG, "training past the checkpoint", || {
+        column(&metrics(&run), "update").last().is_some_and(|&u| u as u64 >= from + 20)
+    });
+    let updates = column(&metrics(&run), "update");
+    let after_restart = &updates[updates.iter().rposition(|&u| u as u64 == from + 1).expect("a row for the first resumed update")..];
+    assert!(after_restart.windows(2).all(|w| w[1] == w[0] + 1.0), "policy_version continues from the checkpoint without gaps");
+    for pid in &actors {
+        assert!(alive(*pid), "actor {pid} died instead of waiting for the learner");
+    }
+    stop_and_check_clean(launcher, &[learner], &shm_before);
+}
+
+#[test]
+fn malformed_slices_are_refused_counted_and_never_trained_on() {
+    let _serial = serial();
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let prefix = "it-malformed";
+    let launcher = launch(&run, prefix, &[]);
+    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
+
+    let set = format!("transport.service_prefix=\"{prefix}\"");
+    let config = shared::Config::load(&smoke_config(), &[set]).unwrap();
+    {
+        let transport = shared::transport::Transport::open(&config, "malformed-publisher").unwrap();
+        let publisher = transport.history_publisher().unwrap();
+        let notifier = transport.history_notifier().unwrap();
+        let layout = shared::wire::SliceLayout::new(&config);
+        let good = || {
+            let mut sample = publisher.loan_slice(layout.payload_len()).unwrap();
+            *sample.user_header_mut() = shared::wire::SliceHeader { actor_id: 2, incarnation: 99, ..layout.header() };
+            sample
+        };
+        let mut wrong_version = good();
+        wrong_version.user_header_mut().format_version += 1;
+        wrong_version.send().unwrap();
+        let mut wrong_length = good();
+        wrong_length.user_header_mut().frames_len -= 1;
+        wrong_length.send().unwrap();
+        let mut nan = good();
+        nan.payload_mut()[..4].copy_from_slice(&f32::NAN.to_ne_bytes());
+        nan.send().unwrap();
+        notifier.notify().unwrap();
+        let refused_before = column(&metrics(&run), "slices_refused").last().copied().unwrap();
+        wait_for(LONG, "3 refused slices in the metrics", || {
+            column(&metrics(&run), "slices_refused").last().is_some_and(|&r| r >= refused_before + 3.0)
+        });
+    }
+    let n = metrics(&run).len();
+    wait_for(LONG, "training to continue", || metrics(&run).len() >= n + 10);
+    let losses = column(&metrics(&run), "loss_id");
+    assert!(losses.iter().all(|l| l.is_finite()), "a refused NaN slice reached a model");
+    stop_and_check_clean(launcher, &[], &shm_before);
+}

@@ -1,0 +1,143 @@
+//! Helpers for the integration tests: locating binaries, run directories, child processes, metrics.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// A release binary built by scripts/setup.sh; panics with instructions when it is missing.
+pub fn bin(name: &str) -> PathBuf {
+    let path = root().join("target/release").join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: these tests run the real binaries; build them with scripts/setup.sh \
+         (or run the suite with scripts/test.sh, which does)",
+        path.display()
+    );
+    path
+}
+
+pub fn smoke_config() -> PathBuf {
+    root().join("configs/smoke.toml")
+}
+
+/// Tests that start processes on iceoryx2 run one at a time: they inspect /dev/shm and process
+/// trees, which parallel runs would confuse.
+pub fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A command with the environment the scripts give processes (lavapipe on the calling thread).
+pub fn command(bin_name: &str) -> Command {
+    let mut c = Command::new(bin(bin_name));
+    c.current_dir(root()).env("LP_NUM_THREADS", "0").env("RUST_LOG", "info");
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        let dir = std::env::temp_dir().join("playroom-xdg-tests");
+        let _ = std::fs::create_dir_all(&dir);
+        c.env("XDG_RUNTIME_DIR", dir);
+    }
+    c
+}
+
+/// `learner launch` on the smoke profile with its own service prefix, run dir and overrides.
+pub fn launch(run_dir: &Path, prefix: &str, sets: &[&str]) -> Child {
+    let mut c = command("learner");
+    c.arg("launch").arg("--config").arg(smoke_config()).arg("--run-dir").arg(run_dir);
+    c.args(["--set", &format!("transport.service_prefix=\"{prefix}\"")]);
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    c.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("spawn learner launch")
+}
+
+/// Poll `cond` every 100 ms until it holds or `timeout` passes.
+pub fn wait_for(timeout: Duration, what: &str, mut cond: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !cond() {
+        assert!(start.elapsed() < timeout, "timed out after {timeout:?} waiting for {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Wait for a child to exit, killing it after `timeout`.
+pub fn wait_exit(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            panic!("process {} did not exit within {timeout:?}", child.id());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Send a signal with kill(1).
+pub fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill").arg(format!("-{sig}")).arg(pid.to_string()).status().unwrap().success();
+    assert!(ok, "kill -{sig} {pid} failed");
+}
+
+/// Direct children of `pid`, with their command lines, from /proc.
+pub fn children(pid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(child) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else { continue };
+        // Fields after the parenthesised command name: state ppid ...
+        let after = &stat[stat.rfind(')').map_or(0, |i| i + 2)..];
+        let ppid: u32 = after.split_whitespace().nth(1).and_then(|p| p.parse().ok()).unwrap_or(0);
+        if ppid == pid {
+            let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
+            out.push((child, String::from_utf8_lossy(&cmdline).replace('\0', " ")));
+        }
+    }
+    out
+}
+
+/// The pid of the child whose command line contains every needle.
+pub fn child_matching(pid: u32, needles: &[&str]) -> Option<u32> {
+    children(pid).into_iter().find(|(_, cmd)| needles.iter().all(|n| cmd.contains(n))).map(|(p, _)| p)
+}
+
+/// Whether a process exists (and is not a zombie).
+pub fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| !s[s.rfind(')').map_or(0, |i| i + 2)..].starts_with('Z'))
+        .unwrap_or(false)
+}
+
+/// The rows of metrics.csv as maps from column to value.
+pub fn metrics(run_dir: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let Ok(text) = std::fs::read_to_string(run_dir.join("metrics.csv")) else { return Vec::new() };
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else { return Vec::new() };
+    let cols: Vec<&str> = header.split(',').collect();
+    lines
+        .filter(|l| l.split(',').count() == cols.len())
+        .map(|l| cols.iter().map(|c| c.to_string()).zip(l.split(',').map(str::to_string)).collect())
+        .collect()
+}
+
+pub fn column(rows: &[std::collections::HashMap<String, String>], name: &str) -> Vec<f64> {
+    rows.iter().filter_map(|r| r.get(name)?.parse().ok()).collect()
+}
+
+/// iceoryx2 files in /dev/shm.
+pub fn shm_files() -> std::collections::BTreeSet<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|rd| rd.flatten().map(|e| e.file_name().to_string_lossy().to_string()).filter(|n| n.starts_with("iox2")).collect())
+        .unwrap_or_default()
+}
+
+pub fn log(run_dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(run_dir.join("logs").join(format!("{name}.log"))).unwrap_or_default()
+}
