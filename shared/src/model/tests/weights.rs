@@ -4,7 +4,7 @@ use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke, snapshot};
 use crate::config::Variant;
-use crate::model::Models;
+use crate::model::{Models, Trainer};
 use crate::weights::{self, WeightsError};
 
 #[test]
@@ -76,19 +76,21 @@ fn weights_of_another_variant_or_shape_are_refused_by_name() {
     assert!(matches!(err, WeightsError::Format(_)), "{err}");
 }
 
-/// The exported WM encoder, rebuilt in PyTorch by scripts/check_weights.py, gives the same output.
+/// The exported weights, loaded into the PyTorch mirror of the network (scripts/check_weights.py),
+/// give the same WM encoder output and the same learner losses.
 #[test]
-fn exported_encoder_matches_pytorch() {
+fn exported_weights_match_pytorch() {
     let _rng = super::rng_lock();
     let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let python = root.join(".venv/bin/python");
     if !python.exists() {
-        eprintln!("SKIPPED exported_encoder_matches_pytorch: {} is missing", python.display());
+        eprintln!("SKIPPED exported_weights_match_pytorch: {} is missing", python.display());
         return;
     }
     tch::manual_seed(3);
-    let config = smoke(Variant::IdSp);
-    let models = Models::new(&config, Device::Cpu);
+    let config = smoke(Variant::LfSp);
+    let mut trainer = Trainer::new(&config, Device::Cpu);
+    let models = &trainer.models;
     let frames = random_batch(&config, 2).frames.select(1, 0); // [2,H,W,3]
     let (top, latent) = tch::no_grad(|| models.wm.encoder.forward(&frames));
     let out = Tensor::cat(&[top, latent], 1); // [2,D+L]
@@ -97,6 +99,36 @@ fn exported_encoder_matches_pytorch() {
     std::fs::write(dir.path().join("input.bin"), Vec::<u8>::try_from(frames.flatten(0, -1)).unwrap()).unwrap();
     let out: Vec<f32> = Vec::try_from(out.flatten(0, -1)).unwrap();
     std::fs::write(dir.path().join("output.bin"), bytemuck::cast_slice::<f32, u8>(&out)).unwrap();
+    // The whole network too: the learner's losses on a batch, in both.
+    let batch = random_batch(&config, 3);
+    let losses = tch::no_grad(|| models.batch_losses(&batch));
+    let mean = |t: &Tensor| t.mean(Kind::Float).double_value(&[]);
+    let summary = serde_json::json!({
+        "batch": 3,
+        "bins": config.policy.loss_bins,
+        "id": mean(&losses.id),
+        "lf": mean(losses.lf.as_ref().unwrap()),
+        "sm": mean(&losses.sm),
+        "lr": config.training.learning_rate,
+        "clip": config.training.grad_clip,
+        "steps": 2,
+    });
+    std::fs::write(dir.path().join("batch.json"), summary.to_string()).unwrap();
+    let write_f32 = |name: &str, t: &Tensor| {
+        let v: Vec<f32> = Vec::try_from(t.flatten(0, -1)).unwrap();
+        std::fs::write(dir.path().join(name), bytemuck::cast_slice::<f32, u8>(&v)).unwrap();
+    };
+    std::fs::write(dir.path().join("batch_frames.bin"), Vec::<u8>::try_from(batch.frames.flatten(0, -1)).unwrap()).unwrap();
+    write_f32("batch_actions.bin", &batch.actions);
+    write_f32("batch_masked.bin", &batch.masked_actions);
+    write_f32("batch_losses.bin", &batch.losses);
+
+    // And two updates on that batch: Adam and the clip as PyTorch's, parameter groups as the paper's.
+    for _ in 0..2 {
+        trainer.train_step(&batch);
+    }
+    std::fs::write(dir.path().join("after_steps.safetensors"), trainer.models.weights_to_bytes()).unwrap();
+
     let status = std::process::Command::new(&python)
         .arg(root.join("scripts/check_weights.py"))
         .arg(dir.path())
@@ -106,5 +138,6 @@ fn exported_encoder_matches_pytorch() {
         .expect("python runs");
     let report = format!("{}{}", String::from_utf8_lossy(&status.stdout), String::from_utf8_lossy(&status.stderr));
     assert!(status.status.success(), "PyTorch disagrees:\n{report}");
-    assert!(report.contains("max |diff|"), "{report}");
+    assert!(report.contains("max |diff|") && report.contains("L_lf") && report.contains("after 2 updates"), "{report}");
+    println!("{report}");
 }
