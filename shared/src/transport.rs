@@ -147,9 +147,12 @@ pub fn remove_idle_global_segment() -> bool {
 impl Transport {
     /// Create this process's node (named e.g. `actor-3` or `learner`) and open every service.
     /// Opening also removes the resources of processes that died without cleaning up.
+    /// The node is named `<node_name>@<service_prefix>`, so runs that share a machine count only
+    /// their own processes.
     pub fn open(config: &Config, node_name: &str) -> Result<Transport, TransportError> {
-        let node_err = |message: String| TransportError::Node { name: node_name.to_string(), message };
-        let name: NodeName = node_name.try_into().map_err(|e| node_err(format!("invalid name: {e:?}")))?;
+        let full_name = format!("{node_name}@{}", config.transport.service_prefix);
+        let node_err = |message: String| TransportError::Node { name: full_name.clone(), message };
+        let name: NodeName = full_name.as_str().try_into().map_err(|e| node_err(format!("invalid name: {e:?}")))?;
         let node = NodeBuilder::new()
             .name(&name)
             .config(iceoryx_config())
@@ -318,15 +321,16 @@ impl Transport {
         self.node.try_cleanup_dead_nodes().cleanups as usize
     }
 
-    /// Names of the alive nodes on this machine that start with `prefix` (e.g. `actor-`).
-    pub fn alive_nodes(&self, prefix: &str) -> Vec<String> {
+    /// Names of this run's alive nodes on this machine whose role starts with `role` (e.g. `actor-`).
+    pub fn alive_nodes(&self, role: &str) -> Vec<String> {
+        let suffix = format!("@{}", self.prefix);
         let mut names = Vec::new();
         let _ = Node::<Svc>::list(self.node.config(), |state| {
             if let NodeState::Alive(view) = state
                 && let Some(details) = view.details().as_ref()
             {
                 let name = details.name().to_string();
-                if name.starts_with(prefix) {
+                if name.starts_with(role) && name.ends_with(&suffix) {
                     names.push(name);
                 }
             }
