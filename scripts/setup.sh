@@ -31,7 +31,8 @@ VENV="$ROOT/.venv"
 STAMP="$VENV/.playroom-python-ok"
 
 # --- 1. Debian packages ---------------------------------------------------------------------------
-DEB_PACKAGES=(mesa-vulkan-drivers libvulkan1)
+# fonts-dejavu-core: the TrueType font `learner plot` draws its text with (plotters ab_glyph, no fontconfig).
+DEB_PACKAGES=(mesa-vulkan-drivers libvulkan1 fonts-dejavu-core)
 missing=()
 for p in "${DEB_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

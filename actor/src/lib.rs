@@ -2,6 +2,7 @@
 //! feeds history slices to the learner (SPEC §2, §4, §5).
 
 pub mod actor_loop;
+pub mod dataset;
 pub mod history;
 pub mod playroom;
 pub mod render;

@@ -22,6 +22,8 @@ enum Command {
     Shapes(actor::tools::shapes::ShapesArgs),
     /// Time one playroom single-threaded: physics only, render only, both.
     Bench(actor::tools::bench::BenchArgs),
+    /// Generate the evaluation datasets (ID validation, transfer) with a random policy (SPEC §7).
+    Dataset(actor::dataset::DatasetArgs),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +34,7 @@ fn main() -> ExitCode {
         Command::Snapshot(args) => actor::tools::snapshot::snapshot(&args),
         Command::Shapes(args) => actor::tools::shapes::shapes(&args),
         Command::Bench(args) => actor::tools::bench::bench(&args),
+        Command::Dataset(args) => actor::dataset::dataset(&args),
     };
     shared::exit_code(result)
 }

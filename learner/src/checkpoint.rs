@@ -13,8 +13,6 @@ use crate::tfevents::crc32c;
 
 const MAGIC: &[u8; 8] = b"PLAYCKPT";
 const FORMAT: u32 = 1;
-/// Checkpoints kept in the directory; older ones are removed after each save.
-const KEEP: usize = 3;
 
 /// Counters that survive a restart.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -46,8 +44,8 @@ pub fn file_name(policy_version: u64) -> String {
     format!("ckpt-{policy_version:010}.bin")
 }
 
-/// Write a checkpoint atomically into `dir`; returns its path.
-pub fn save(dir: &Path, counters: &Counters, state: &[u8]) -> Result<PathBuf, CheckpointError> {
+/// Write a checkpoint atomically into `dir`, keeping the newest `keep` (0: all); returns its path.
+pub fn save(dir: &Path, counters: &Counters, state: &[u8], keep: usize) -> Result<PathBuf, CheckpointError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
     let meta = serde_json::to_vec(counters).expect("counters serialise");
     let mut bytes = Vec::with_capacity(32 + meta.len() + state.len());
@@ -71,8 +69,10 @@ pub fn save(dir: &Path, counters: &Counters, state: &[u8]) -> Result<PathBuf, Ch
     if let Ok(d) = fs::File::open(dir) {
         let _ = d.sync_all();
     }
-    for old in list(dir).into_iter().skip(KEEP) {
-        let _ = fs::remove_file(old);
+    if keep > 0 {
+        for old in list(dir).into_iter().skip(keep) {
+            let _ = fs::remove_file(old);
+        }
     }
     Ok(path)
 }
@@ -137,7 +137,7 @@ mod tests {
     #[test]
     fn save_then_load_round_trips() {
         let dir = tempfile::tempdir().unwrap();
-        let path = save(dir.path(), &counters(5), b"state bytes").unwrap();
+        let path = save(dir.path(), &counters(5), b"state bytes", 3).unwrap();
         let (c, s) = load(&path).unwrap();
         assert_eq!(c, counters(5));
         assert_eq!(s, b"state bytes");
@@ -147,9 +147,9 @@ mod tests {
     fn newest_skips_a_damaged_file_and_old_ones_are_pruned() {
         let dir = tempfile::tempdir().unwrap();
         for v in 1..=5 {
-            save(dir.path(), &counters(v), &[v as u8; 100]).unwrap();
+            save(dir.path(), &counters(v), &[v as u8; 100], 3).unwrap();
         }
-        assert_eq!(list(dir.path()).len(), KEEP);
+        assert_eq!(list(dir.path()).len(), 3);
         // Damage the newest: truncate it, as a crash during a non-atomic write would.
         let newest_path = dir.path().join(file_name(5));
         let bytes = fs::read(&newest_path).unwrap();
@@ -169,8 +169,12 @@ mod tests {
     #[test]
     fn no_temporary_files_are_left_behind() {
         let dir = tempfile::tempdir().unwrap();
-        save(dir.path(), &counters(1), b"x").unwrap();
+        save(dir.path(), &counters(1), b"x", 3).unwrap();
+        save(dir.path(), &counters(2), b"y", 0).unwrap();
+        save(dir.path(), &counters(3), b"z", 0).unwrap();
+        save(dir.path(), &counters(4), b"w", 0).unwrap();
+        assert_eq!(list(dir.path()).len(), 4, "keep = 0 keeps every checkpoint");
         let names: Vec<_> = fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
-        assert_eq!(names, vec![std::ffi::OsString::from(file_name(1))]);
+        assert!(names.iter().all(|n| n.to_string_lossy().starts_with("ckpt-")), "{names:?}");
     }
 }

@@ -25,8 +25,10 @@ use shared::wire::{ProgressHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 use shared::Config;
 
 use crate::batcher::{to_batch, Batcher, Stats};
+use crate::calibrate::LossLog;
 use crate::checkpoint::{self, Counters};
 use crate::metrics::{Metrics, Row};
+use crate::validation::Validator;
 
 /// Models, optimiser and counters: what a checkpoint holds.
 pub struct LearnerState {
@@ -63,6 +65,10 @@ pub struct Learner {
     idle: Duration,
     last_status: Instant,
     actors_alive: usize,
+    /// `evaluation.record_losses`: per-slice losses for `learner calibrate`.
+    loss_log: Option<LossLog>,
+    /// The ID validation sets, when `evaluation.dataset_dir` holds them.
+    validator: Option<Validator>,
 }
 
 impl Learner {
@@ -106,6 +112,8 @@ impl Learner {
         let layout = SliceLayout::new(&config);
         let batcher = Batcher::new(layout, config.transport.max_actors, config.slices_per_actor());
         let metrics = Metrics::open(&run_dir).context("opening metrics")?;
+        let validator = Validator::load_or_warn(std::path::Path::new(&config.evaluation.dataset_dir), &run_dir);
+        let loss_log = config.evaluation.record_losses.then(|| LossLog::open(&run_dir)).transpose().context("opening losses.csv")?;
         let now = Instant::now();
         let totals = Stats {
             env_steps: counters.env_steps,
@@ -128,6 +136,8 @@ impl Learner {
             idle: Duration::ZERO,
             last_status: now,
             actors_alive: 0,
+            loss_log,
+            validator,
         };
         learner.batcher.totals = totals;
         Ok(learner)
@@ -208,6 +218,8 @@ impl Learner {
                 if refused.is_power_of_two() {
                     tracing::warn!(refused, actor = sample.user_header().actor_id, "refused a slice: {e}");
                 }
+            } else if let Some(log) = &mut self.loss_log {
+                log.record(sample.user_header(), sample.payload(), &self.layout).context("writing losses.csv")?;
             }
         }
         Ok(())
@@ -229,6 +241,9 @@ impl Learner {
             }
             self.publish_progress()?;
             self.log(&losses)?;
+            if let Some(validator) = self.validator.as_ref().filter(|_| version % self.config.evaluation.validate_every == 0) {
+                validator.run(&self.state.trainer.models, version, Some(&mut self.metrics))?;
+            }
             if version % self.config.training.checkpoint_every == 0 {
                 self.checkpoint()?;
             }
@@ -308,7 +323,8 @@ impl Learner {
 
     fn checkpoint(&mut self) -> Result<()> {
         let state = self.state.trainer.state_to_bytes();
-        let path = checkpoint::save(&self.run_dir.join("checkpoints"), &self.state.counters, &state)?;
+        let keep = self.config.training.keep_checkpoints;
+        let path = checkpoint::save(&self.run_dir.join("checkpoints"), &self.state.counters, &state, keep)?;
         tracing::debug!(path = %path.display(), "checkpoint written");
         Ok(())
     }

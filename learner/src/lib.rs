@@ -2,11 +2,16 @@
 //! checkpoints and writes metrics (SPEC §3, §5); and `launch`, the supervisor of a whole run.
 
 pub mod batcher;
+pub mod calibrate;
 pub mod checkpoint;
 pub mod launch;
 pub mod learner;
 pub mod metrics;
+pub mod plot;
+pub mod probe;
+pub mod report;
 pub mod tfevents;
+pub mod validation;
 
 use std::path::PathBuf;
 

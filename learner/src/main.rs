@@ -18,6 +18,16 @@ enum Command {
     Run(learner::RunArgs),
     /// Start a learner and N actors as processes, supervise them, stop them cleanly (what launch.sh runs).
     Launch(learner::launch::LaunchArgs),
+    /// Fit elastic-net transfer probes on every encoder layer; write probe.json (SPEC §7).
+    Probe(learner::probe::ProbeArgs),
+    /// Draw training curves of one or more runs as PNGs (SPEC §7).
+    Plot(learner::plot::PlotArgs),
+    /// Propose loss bins C from a short ID-RP run's recorded losses (SPEC §4).
+    Calibrate(learner::calibrate::CalibrateArgs),
+    /// Evaluate checkpoints on the ID validation sets; append to DIR/validation.csv (SPEC §7).
+    Validate(learner::validation::ValidateArgs),
+    /// Write Table 1 (ours beside the paper's) as report.md and report.json from run directories.
+    Report(learner::report::ReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -26,6 +36,11 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(args) => learner::run(&args).map(|_| ()),
         Command::Launch(args) => learner::launch::launch(&args),
+        Command::Probe(args) => learner::probe::probe(&args).map(|_| ()),
+        Command::Plot(args) => learner::plot::plot(&args).map(|_| ()),
+        Command::Calibrate(args) => learner::calibrate::calibrate(&args).map(|_| ()),
+        Command::Validate(args) => learner::validation::validate(&args).map(|_| ()),
+        Command::Report(args) => learner::report::report(&args),
     };
     shared::exit_code(result)
 }

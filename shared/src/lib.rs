@@ -2,6 +2,7 @@
 //! the models (world model, self-model, policy) and their weights.
 
 pub mod config;
+pub mod dataset;
 pub mod ground_truth;
 pub mod logging;
 pub mod transport;

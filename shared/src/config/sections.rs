@@ -229,6 +229,9 @@ pub struct TrainingConfig {
     pub grad_clip: f64,
     /// Updates between atomic checkpoints (ours).
     pub checkpoint_every: u64,
+    /// Checkpoints kept in the run directory, newest first; 0 keeps every one (the reproduction
+    /// evaluates the saved checkpoints afterwards to draw validation curves).
+    pub keep_checkpoints: usize,
     /// Updates between weight broadcasts (ours: every update, so policy lag stays small).
     pub broadcast_every: u64,
     /// Stop after this many updates; absent means run until stopped.
@@ -251,6 +254,7 @@ impl Default for TrainingConfig {
             learning_rate: 1e-4,
             grad_clip: 1.0,
             checkpoint_every: 1000,
+            keep_checkpoints: 3,
             broadcast_every: 1,
             max_updates: None,
             seed: 0,
@@ -309,6 +313,16 @@ pub struct EvaluationConfig {
     pub probe_l1_ratio: f64,
     /// Seed of the dataset generators.
     pub dataset_seed: u64,
+    /// The learner appends, per received slice, the recorded loss l_{t+1} and whether o_t is a play
+    /// state to `losses.csv` in its run directory: the data `learner calibrate` proposes C from
+    /// (SPEC §4). Off by default: it grows by one line per slice.
+    pub record_losses: bool,
+    /// Steps of one dataset episode: a reset, then a random policy for this many steps (ours;
+    /// short episodes give many scenes per set).
+    pub dataset_episode_steps: u64,
+    /// A dataset takes at most one example per this many steps of one episode, so neighbouring
+    /// near-identical frames do not fill a set (ours).
+    pub dataset_stride: u64,
 }
 
 impl Default for EvaluationConfig {
@@ -325,6 +339,9 @@ impl Default for EvaluationConfig {
             probe_alphas: vec![1e-4, 1e-3, 1e-2, 1e-1],
             probe_l1_ratio: 0.5,
             dataset_seed: 12345,
+            record_losses: false,
+            dataset_episode_steps: 32,
+            dataset_stride: 4,
         }
     }
 }

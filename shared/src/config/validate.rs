@@ -170,6 +170,8 @@ fn evaluation(c: &Config) -> Check {
         (e.transfer_val, "evaluation.transfer_val"),
         (e.transfer_test, "evaluation.transfer_test"),
         (e.probe_pool, "evaluation.probe_pool"),
+        (e.dataset_episode_steps as usize, "evaluation.dataset_episode_steps"),
+        (e.dataset_stride as usize, "evaluation.dataset_stride"),
     ] {
         at_least(v as u64, 1, f)?;
     }

@@ -1,0 +1,297 @@
+//! Loss-bin calibration (SPEC §4): C should lie "above almost all ego-motion losses, below almost all
+//! object-play losses of a random-policy model after its first 10–30k steps".
+//!
+//! The data: with `evaluation.record_losses = true` the learner appends, for every slice it accepts,
+//! the recorded world-model loss l_{t+1} (the loss on a_t, computed by the actor at acting time) and
+//! whether o_t — the frame a_t acts on — is a play state, to `losses.csv` (`LossLog`). Anchors are
+//! drawn at random, so one step can arrive in several slices; `learner calibrate` keeps each
+//! (actor, incarnation, step) once, splits the losses into ego-motion steps and play steps, prints
+//! both distributions and proposes c = the midpoint between the 95th percentile of ego-motion losses
+//! and the 5th percentile of play losses — or says that they overlap.
+
+use std::collections::HashSet;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use shared::wire::{HistorySlice, SliceHeader, SliceLayout};
+
+const LOSSES_CSV: &str = "losses.csv";
+const HEADER: &str = "actor,incarnation,step,policy_version,loss,play";
+/// The paper's 2-object ID-SP bins {0.28, 0.44, 0.59} as multiples of their first: how |C| = 3 spreads.
+const PAPER_SPREAD: [f64; 3] = [1.0, 0.44 / 0.28, 0.59 / 0.28];
+
+/// `losses.csv` of a run directory, appended to (a resumed run continues it).
+pub struct LossLog {
+    csv: BufWriter<File>,
+}
+
+impl LossLog {
+    pub fn open(run_dir: &Path) -> std::io::Result<LossLog> {
+        std::fs::create_dir_all(run_dir)?;
+        let path = run_dir.join(LOSSES_CSV);
+        let fresh = !path.exists() || std::fs::metadata(&path)?.len() == 0;
+        let mut csv = BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(&path)?);
+        if fresh {
+            writeln!(csv, "{HEADER}")?;
+        }
+        Ok(LossLog { csv })
+    }
+
+    /// One accepted slice: its l_{t+1} and whether o_t is a play state. A slice that does not decode
+    /// is skipped (the batcher has refused and counted it already).
+    pub fn record(&mut self, header: &SliceHeader, payload: &[u8], layout: &SliceLayout) -> std::io::Result<()> {
+        let Ok(slice) = HistorySlice::decode(header, payload, layout, usize::MAX) else { return Ok(()) };
+        let (Some(loss), play) = (slice.losses.first(), slice.truth[1].is_play_state()) else { return Ok(()) };
+        writeln!(self.csv, "{},{},{},{},{loss},{}", header.actor_id, header.incarnation, header.step, header.policy_version, u8::from(play))
+    }
+}
+
+/// Options of `learner calibrate`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CalibrateArgs {
+    /// Run directory of a short ID-RP run made with `--set evaluation.record_losses=true`.
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: PathBuf,
+    /// Ignore slices acted with weights older than this policy_version (the rule looks at a model
+    /// "after its first 10–30k steps"; at 48 env steps per update, 10k steps ≈ 200 updates).
+    #[arg(long, default_value_t = 0)]
+    pub min_policy_version: u64,
+    /// Quantile of ego-motion losses C must lie above, and 1 − it of play losses it must lie below.
+    #[arg(long, default_value_t = 0.05)]
+    pub tail: f64,
+}
+
+/// Quantiles of one distribution.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub count: usize,
+    pub mean: f64,
+    /// (q, value) for q in 0.05, 0.25, 0.5, 0.75, 0.95.
+    pub quantiles: Vec<(f64, f64)>,
+}
+
+/// What the rule proposes.
+#[derive(Debug, Clone, Serialize)]
+pub struct Proposal {
+    /// The (1 − tail) quantile of ego-motion losses and the tail quantile of play losses.
+    pub ego_upper: f64,
+    pub play_lower: f64,
+    pub separated: bool,
+    /// |C| = 1: the midpoint; None when the distributions overlap.
+    pub c1: Option<f64>,
+    /// |C| = 3: c1 times the paper's 2-object spread.
+    pub c3: Option<[f64; 3]>,
+    /// The threshold that misclassifies the smallest share of ego-motion plus play losses: a hint
+    /// for overlapping distributions, not a rule-based C.
+    pub best_split: Option<f64>,
+    pub note: String,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Calibration {
+    pub run_dir: PathBuf,
+    pub min_policy_version: u64,
+    pub tail: f64,
+    pub ego_motion: Summary,
+    pub play: Summary,
+    pub proposal: Proposal,
+}
+
+/// Linear-interpolation quantile of sorted values.
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+fn summary(sorted: &[f64]) -> Summary {
+    Summary {
+        count: sorted.len(),
+        mean: sorted.iter().sum::<f64>() / sorted.len().max(1) as f64,
+        quantiles: [0.05, 0.25, 0.5, 0.75, 0.95].iter().map(|&q| (q, quantile(sorted, q))).collect(),
+    }
+}
+
+/// SPEC §4's rule on two loss samples (any order).
+pub fn propose(ego: &[f64], play: &[f64], tail: f64) -> Proposal {
+    let (mut ego, mut play) = (ego.to_vec(), play.to_vec());
+    ego.sort_by(f64::total_cmp);
+    play.sort_by(f64::total_cmp);
+    let (ego_upper, play_lower) = (quantile(&ego, 1.0 - tail), quantile(&play, tail));
+    let best_split = best_split(&ego, &play);
+    if ego.is_empty() || play.is_empty() {
+        let note = format!("no {} losses: record a longer run", if ego.is_empty() { "ego-motion" } else { "play" });
+        return Proposal { ego_upper, play_lower, separated: false, c1: None, c3: None, best_split, note };
+    }
+    if ego_upper < play_lower {
+        let c = 0.5 * (ego_upper + play_lower);
+        let note = format!(
+            "separated: {:.0}% of ego-motion losses lie below {ego_upper:.4} and {:.0}% of play losses above {play_lower:.4}; C = {{{c:.4}}}",
+            100.0 * (1.0 - tail),
+            100.0 * (1.0 - tail)
+        );
+        Proposal { ego_upper, play_lower, separated: true, c1: Some(c), c3: Some(PAPER_SPREAD.map(|k| k * c)), best_split, note }
+    } else {
+        let note = format!(
+            "overlap: the {:.0}th percentile of ego-motion losses ({ego_upper:.4}) is not below the {:.0}th percentile of play losses ({play_lower:.4}); no C fits the rule",
+            100.0 * (1.0 - tail),
+            100.0 * tail
+        );
+        Proposal { ego_upper, play_lower, separated: false, c1: None, c3: None, best_split, note }
+    }
+}
+
+/// argmin over thresholds c of (share of ego > c) + (share of play ≤ c), both sorted.
+fn best_split(ego: &[f64], play: &[f64]) -> Option<f64> {
+    if ego.is_empty() || play.is_empty() {
+        return None;
+    }
+    let cost = |c: f64| {
+        let ego_above = ego.len() - ego.partition_point(|&x| x <= c);
+        let play_below = play.partition_point(|&x| x <= c);
+        ego_above as f64 / ego.len() as f64 + play_below as f64 / play.len() as f64
+    };
+    ego.iter().chain(play).copied().min_by(|&a, &b| cost(a).total_cmp(&cost(b)))
+}
+
+/// The losses of `losses.csv`: (ego-motion, play), each step once.
+pub fn read_losses(path: &Path, min_policy_version: u64) -> Result<(Vec<f64>, Vec<f64>)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {} (record it with --set evaluation.record_losses=true)", path.display()))?;
+    let mut lines = text.lines();
+    anyhow::ensure!(lines.next() == Some(HEADER), "{} does not start with `{HEADER}`", path.display());
+    let (mut seen, mut ego, mut play) = (HashSet::new(), Vec::new(), Vec::new());
+    for (i, line) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
+        let f: Vec<&str> = line.split(',').collect();
+        let parse = |k: usize| f.get(k).and_then(|s| s.parse::<f64>().ok()).with_context(|| format!("{} line {}: `{line}`", path.display(), i + 2));
+        let version = parse(3)? as u64;
+        if version < min_policy_version || !seen.insert((f[0].to_string(), f[1].to_string(), f[2].to_string())) {
+            continue;
+        }
+        if parse(5)? != 0.0 { play.push(parse(4)?) } else { ego.push(parse(4)?) }
+    }
+    Ok((ego, play))
+}
+
+/// Both distributions as one text histogram (shares of each, so unequal counts compare).
+pub fn histogram(ego: &[f64], play: &[f64], bins: usize) -> String {
+    let mut all: Vec<f64> = ego.iter().chain(play).copied().collect();
+    all.sort_by(f64::total_cmp);
+    if all.is_empty() {
+        return "no losses\n".into();
+    }
+    // Up to the 99.5th percentile, so one outlier does not squash every bar into the first bin.
+    let (lo, hi) = (all[0], quantile(&all, 0.995).max(all[0] + 1e-9));
+    let width = (hi - lo) / bins as f64;
+    let count = |v: &[f64]| {
+        let mut c = vec![0usize; bins];
+        for &x in v {
+            c[(((x - lo) / width) as usize).min(bins - 1)] += 1;
+        }
+        c.into_iter().map(|k| k as f64 / v.len().max(1) as f64).collect::<Vec<_>>()
+    };
+    let (e, p) = (count(ego), count(play));
+    let peak = e.iter().chain(&p).copied().fold(1e-12, f64::max);
+    let bar = |share: f64| "#".repeat((30.0 * share / peak).round() as usize);
+    let mut s = format!("{:>19}  {:<30} {:>6}  {:<30} {:>6}\n", "loss", "ego-motion", "", "play", "");
+    for b in 0..bins {
+        let from = lo + b as f64 * width;
+        s += &format!("{:>8.4}-{:<10.4} {:<30} {:>5.1}%  {:<30} {:>5.1}%\n", from, from + width, bar(e[b]), 100.0 * e[b], bar(p[b]), 100.0 * p[b]);
+    }
+    s
+}
+
+/// Entry point of `learner calibrate`.
+pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
+    anyhow::ensure!(args.tail > 0.0 && args.tail < 0.5, "--tail must lie in (0, 0.5)");
+    let (mut ego, mut play) = read_losses(&args.run_dir.join(LOSSES_CSV), args.min_policy_version)?;
+    ego.sort_by(f64::total_cmp);
+    play.sort_by(f64::total_cmp);
+    let proposal = propose(&ego, &play, args.tail);
+    let calibration = Calibration {
+        run_dir: args.run_dir.clone(),
+        min_policy_version: args.min_policy_version,
+        tail: args.tail,
+        ego_motion: summary(&ego),
+        play: summary(&play),
+        proposal,
+    };
+    println!("{}", histogram(&ego, &play, 20));
+    for (name, s) in [("ego-motion", &calibration.ego_motion), ("play", &calibration.play)] {
+        let q: Vec<String> = s.quantiles.iter().map(|(q, v)| format!("q{:02.0} {v:.4}", 100.0 * q)).collect();
+        println!("{name:<11} n {:>7}  mean {:.4}  {}", s.count, s.mean, q.join("  "));
+    }
+    let p = &calibration.proposal;
+    println!("{}", p.note);
+    if let Some(c3) = p.c3 {
+        println!("|C| = 3 (the paper's 2-object spread): {{{:.4}, {:.4}, {:.4}}}", c3[0], c3[1], c3[2]);
+    }
+    if let Some(b) = p.best_split {
+        println!("fewest misclassified at c = {b:.4} (a hint, not the rule)");
+    }
+    let path = args.run_dir.join("calibration.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&calibration)? + "\n").with_context(|| format!("writing {}", path.display()))?;
+    println!("wrote {}", path.display());
+    Ok(calibration)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spread(from: f64, to: f64, n: usize) -> Vec<f64> {
+        (0..n).map(|i| from + (to - from) * i as f64 / (n - 1) as f64).collect()
+    }
+
+    #[test]
+    fn separated_losses_give_the_midpoint_between_the_quantiles() {
+        // Ego-motion 0.00..0.20 (q95 = 0.19), play 0.40..1.00 (q05 = 0.43), shuffled order.
+        let mut ego = spread(0.0, 0.2, 101);
+        ego.reverse();
+        let play = spread(0.4, 1.0, 101);
+        let p = propose(&ego, &play, 0.05);
+        assert!(p.separated, "{}", p.note);
+        assert!((p.ego_upper - 0.19).abs() < 1e-12 && (p.play_lower - 0.43).abs() < 1e-12);
+        let c = p.c1.unwrap();
+        assert!((c - 0.31).abs() < 1e-12, "c = {c}");
+        let c3 = p.c3.unwrap();
+        assert!(c3[0] == c && c3[0] < c3[1] && c3[1] < c3[2]);
+        assert!((c3[2] / c3[0] - 0.59 / 0.28).abs() < 1e-12);
+    }
+
+    #[test]
+    fn overlapping_losses_are_reported_as_such() {
+        let ego = spread(0.0, 0.6, 200);
+        let play = spread(0.3, 1.0, 200);
+        let p = propose(&ego, &play, 0.05);
+        assert!(!p.separated);
+        assert_eq!(p.c1, None);
+        assert!(p.note.starts_with("overlap"), "{}", p.note);
+        // The hint still lies between the two bulks.
+        let b = p.best_split.unwrap();
+        assert!((0.3..=0.6).contains(&b), "{b}");
+        // No play losses at all: no proposal either.
+        assert_eq!(propose(&ego, &[], 0.05).c1, None);
+    }
+
+    #[test]
+    fn recorded_losses_are_read_once_per_step_and_split_by_play_state() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = format!("{HEADER}\n0,7,10,1,0.1,0\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,0,0.5,1\n0,8,10,3,0.2,0\n");
+        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
+        let (ego, play) = read_losses(&dir.path().join(LOSSES_CSV), 1).unwrap();
+        // The duplicate (0,7,10) counts once; (0,7,11) is older than policy_version 1; a new
+        // incarnation 8 of actor 0 is a different step.
+        assert_eq!(ego, vec![0.1, 0.2]);
+        assert_eq!(play, vec![0.9]);
+        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05 };
+        let c = calibrate(&args).unwrap();
+        assert_eq!((c.ego_motion.count, c.play.count), (2, 2));
+        assert!(dir.path().join("calibration.json").exists());
+    }
+}

@@ -1,0 +1,309 @@
+//! `learner plot`: the training curves of SPEC §7 as PNGs, several runs per figure — WM training loss,
+//! play-state frequency, for 2-object runs the 2-object frequency and mean agent–object distance, and
+//! the easy/hard validation losses when `validation.csv` exists. Like the paper's figures, each run is
+//! a light unsmoothed curve under its moving average.
+//!
+//! Text is drawn with plotters' `ab_glyph` backend from a TrueType file read at run time (DejaVu Sans
+//! from Debian's fonts-dejavu-core, or `$PLAYROOM_FONT`), so no fontconfig is linked.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use anyhow::{Context, Result};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use shared::Config;
+
+/// Options of `learner plot`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlotArgs {
+    /// A run directory (metrics.csv, config.toml, optionally validation.csv); repeat to compare runs.
+    #[arg(long = "run-dir", value_name = "DIR", required = true)]
+    pub run_dirs: Vec<PathBuf>,
+    /// Where the PNGs go (created).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Moving-average window in rows (default: 1/50 of each curve's rows, at least 1).
+    #[arg(long)]
+    pub smooth: Option<usize>,
+}
+
+const FONT_FILES: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+const FONT: &str = "sans-serif";
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+/// Register the font once per process; plotters keeps a `&'static` to its bytes.
+fn register_font() -> Result<()> {
+    static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
+    REGISTERED
+        .get_or_init(|| {
+            let candidates: Vec<PathBuf> = std::env::var_os("PLAYROOM_FONT").map(PathBuf::from).into_iter().chain(FONT_FILES.iter().map(PathBuf::from)).collect();
+            let path = candidates.iter().find(|p| p.is_file()).ok_or_else(|| {
+                format!("no font file found (tried {candidates:?}); install fonts-dejavu-core or set PLAYROOM_FONT to a .ttf")
+            })?;
+            let bytes: &'static [u8] = Box::leak(std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?.into_boxed_slice());
+            plotters::style::register_font(FONT, FontStyle::Normal, bytes).map_err(|_| format!("{} is not a usable font", path.display()))
+        })
+        .clone()
+        .map_err(anyhow::Error::msg)
+}
+
+/// A CSV with a header, as named columns of numbers (an empty or unparsable cell is NaN).
+#[derive(Debug, Default)]
+pub struct Table {
+    columns: HashMap<String, Vec<f64>>,
+}
+
+impl Table {
+    pub fn read(path: &Path) -> Result<Table> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut lines = text.lines();
+        let header: Vec<String> = lines.next().unwrap_or("").split(',').map(|s| s.trim().to_string()).collect();
+        let mut columns: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
+        for line in lines.filter(|l| !l.trim().is_empty()) {
+            let cells: Vec<&str> = line.split(',').collect();
+            for (i, column) in columns.iter_mut().enumerate() {
+                column.push(cells.get(i).and_then(|c| c.trim().parse().ok()).unwrap_or(f64::NAN));
+            }
+        }
+        Ok(Table { columns: header.into_iter().zip(columns).collect() })
+    }
+
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns.get(name).map(Vec::as_slice)
+    }
+
+    /// Column names containing every one of `words`, sorted.
+    fn matching(&self, words: &[&str]) -> Vec<String> {
+        let mut names: Vec<String> = self.columns.keys().filter(|k| words.iter().all(|w| k.contains(w))).cloned().collect();
+        names.sort();
+        names
+    }
+}
+
+/// One run's curves and how it is labelled.
+struct Run {
+    label: String,
+    n_objects: usize,
+    metrics: Table,
+    validation: Option<Table>,
+}
+
+/// One curve: (update, value) points with finite values.
+struct Series {
+    label: String,
+    points: Vec<(f64, f64)>,
+}
+
+fn series(label: &str, table: &Table, x: &str, y: &str) -> Option<Series> {
+    let (xs, ys) = (table.column(x)?, table.column(y)?);
+    let points: Vec<(f64, f64)> = xs.iter().zip(ys).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
+    (!points.is_empty()).then(|| Series { label: label.to_string(), points })
+}
+
+/// Centred moving average over `window` points (shrinking at the ends).
+pub fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
+    let half = window.max(1) / 2;
+    let mut prefix = vec![0.0; values.len() + 1];
+    for (i, v) in values.iter().enumerate() {
+        prefix[i + 1] = prefix[i] + v;
+    }
+    (0..values.len())
+        .map(|i| {
+            let (lo, hi) = (i.saturating_sub(half), (i + half + 1).min(values.len()));
+            (prefix[hi] - prefix[lo]) / (hi - lo) as f64
+        })
+        .collect()
+}
+
+/// One PNG: every series light, its moving average bold, a legend of labels.
+/// `window` None: 1/50 of each curve's points, so sparse validation curves are not flattened.
+fn draw(path: &Path, title: &str, y_label: &str, curves: &[Series], window: Option<usize>) -> Result<()> {
+    let (mut x_max, mut y_min, mut y_max) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    for s in curves {
+        for &(x, y) in &s.points {
+            (x_max, y_min, y_max) = (x_max.max(x), y_min.min(y), y_max.max(y));
+        }
+    }
+    if y_min == y_max {
+        (y_min, y_max) = (y_min - 0.5, y_max + 0.5);
+    }
+    let pad = 0.05 * (y_max - y_min);
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    let fail = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 28))
+        .margin(16)
+        .margin_right(40)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..x_max, (y_min - pad)..(y_max + pad))
+        .map_err(|e| fail(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("update")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_desc(y_label)
+        .label_style((FONT, 18))
+        .axis_desc_style((FONT, 20))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+    for (i, s) in curves.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart.draw_series(LineSeries::new(s.points.iter().copied(), color.mix(0.25))).map_err(|e| fail(e.to_string()))?;
+        let ys: Vec<f64> = s.points.iter().map(|p| p.1).collect();
+        let smooth = moving_average(&ys, window.unwrap_or(ys.len() / 50).max(1));
+        chart
+            .draw_series(LineSeries::new(s.points.iter().map(|p| p.0).zip(smooth), color.stroke_width(3)))
+            .map_err(|e| fail(e.to_string()))?
+            .label(s.label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 18))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+    root.present().map_err(|e| fail(e.to_string()))?;
+    Ok(())
+}
+
+/// Read a run directory; its legend label is the config's variant.
+fn read_run(dir: &Path) -> Result<Run> {
+    let config = Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading the config of run {}", dir.display()))?;
+    let validation_path = dir.join("validation.csv");
+    Ok(Run {
+        label: config.model.variant.to_string(),
+        n_objects: config.playroom.n_objects,
+        metrics: Table::read(&dir.join("metrics.csv"))?,
+        validation: if validation_path.exists() { Some(Table::read(&validation_path)?) } else { None },
+    })
+}
+
+/// Entry point of `learner plot`; returns the PNGs written.
+pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
+    register_font()?;
+    let mut runs: Vec<Run> = args.run_dirs.iter().map(|d| read_run(d)).collect::<Result<_>>()?;
+    // Two runs of one variant get their directory names too, or the legend could not tell them apart.
+    let labels: Vec<String> = runs.iter().map(|r| r.label.clone()).collect();
+    for (run, dir) in runs.iter_mut().zip(&args.run_dirs) {
+        if labels.iter().filter(|l| **l == run.label).count() > 1 {
+            run.label = format!("{} ({})", run.label, dir.file_name().map_or(dir.display().to_string(), |n| n.to_string_lossy().into()));
+        }
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+
+    let mut figures: Vec<(&str, &str, &str, Vec<Series>)> = Vec::new();
+    let metric = |column: &str, two_objects: bool| -> Vec<Series> {
+        runs.iter().filter(|r| !two_objects || r.n_objects == 2).filter_map(|r| series(&r.label, &r.metrics, "update", column)).collect()
+    };
+    figures.push(("wm_loss", "World-model training loss (L_ID)", "loss", metric("loss_id", false)));
+    figures.push(("lf_loss", "Latent-future training loss (L_LF)", "loss", metric("loss_lf", false)));
+    figures.push(("play_frequency", "Play-state frequency (>= 1 object actionable)", "share of steps", metric("play_frequency", false)));
+    figures.push(("play2_frequency", "2-object frequency (2 objects actionable)", "share of steps", metric("play2_frequency", true)));
+    figures.push(("mean_distance", "Mean agent-object distance", "metres", metric("mean_distance", true)));
+    for set in ["easy", "hard"] {
+        let mut curves = Vec::new();
+        for r in &runs {
+            let Some(v) = &r.validation else { continue };
+            for column in v.matching(&["loss", set]) {
+                let label = if column.contains("lf") { format!("{} ({column})", r.label) } else { r.label.clone() };
+                curves.extend(series(&label, v, "update", &column));
+            }
+        }
+        let (name, title) = if set == "easy" {
+            ("validation_easy", "ID validation loss, easy set")
+        } else {
+            ("validation_hard", "ID validation loss, hard set")
+        };
+        figures.push((name, title, "loss", curves));
+    }
+
+    let mut written = Vec::new();
+    for (name, title, y_label, curves) in figures {
+        if curves.is_empty() {
+            tracing::debug!(figure = name, "no data; skipped");
+            continue;
+        }
+        let path = args.out.join(format!("{name}.png"));
+        draw(&path, title, y_label, &curves, args.smooth)?;
+        println!("wrote {}", path.display());
+        written.push(path);
+    }
+    anyhow::ensure!(!written.is_empty(), "no curves to draw in {:?}", args.run_dirs);
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run_dir(root: &Path, name: &str, variant: &str, n_objects: usize, loss_scale: f64) -> PathBuf {
+        let dir = root.join(name);
+        let smoke = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
+        let sets = [format!("model.variant=\"{variant}\""), format!("playroom.n_objects={n_objects}")];
+        Config::load(smoke, &sets).unwrap().write_resolved(&dir).unwrap();
+        let mut csv = String::from("update,wall_s,loss_id,loss_lf,play_frequency,play2_frequency,mean_distance\n");
+        for u in 1..=300 {
+            let noise = ((u * 7919) % 13) as f64 / 13.0 - 0.5;
+            let loss = loss_scale * (1.0 + 2.0 / (1.0 + u as f64 / 30.0)) + 0.1 * noise;
+            // An empty cell, as metrics.rs writes for a non-finite value.
+            let play = if u % 50 == 0 { String::new() } else { format!("{:.3}", 0.1 + 0.001 * u as f64 + 0.05 * noise) };
+            csv += &format!("{u},{},{loss:.4},,{play},{:.3},{:.3}\n", u as f64 * 0.1, 0.02 + 0.01 * noise, 2.0 - 0.003 * u as f64);
+        }
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+        dir
+    }
+
+    fn is_nonblank_png(path: &Path) -> bool {
+        let bytes = std::fs::read(path).unwrap();
+        // The PNG signature, and more than a blank image compresses to.
+        bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000
+    }
+
+    #[test]
+    fn curves_of_two_runs_become_pngs() {
+        let root = tempfile::tempdir().unwrap();
+        let a = run_dir(root.path(), "a", "ID-SP", 2, 0.5);
+        let b = run_dir(root.path(), "b", "ID-RP", 1, 0.4);
+        std::fs::write(b.join("validation.csv"), "update,loss_easy,loss_hard,acc_fwd_easy\n100,0.6,0.9,0.5\n200,0.5,0.8,0.6\n300,0.45,0.7,0.7\n").unwrap();
+        let out = root.path().join("plots");
+        let written = plot(&PlotArgs { run_dirs: vec![a, b], out: out.clone(), smooth: None }).unwrap();
+        let names: Vec<String> = written.iter().map(|p| p.file_name().unwrap().to_string_lossy().into()).collect();
+        // No loss_lf values anywhere → no LF figure; 2-object figures from run a only.
+        assert_eq!(
+            names,
+            ["wm_loss.png", "play_frequency.png", "play2_frequency.png", "mean_distance.png", "validation_easy.png", "validation_hard.png"]
+        );
+        for p in &written {
+            assert!(is_nonblank_png(p), "{} is empty or blank", p.display());
+        }
+    }
+
+    #[test]
+    fn the_moving_average_smooths_and_keeps_the_length() {
+        let v = [0.0, 10.0, 0.0, 10.0, 0.0];
+        let m = moving_average(&v, 3);
+        assert_eq!(m.len(), 5);
+        assert_eq!(m[0], 5.0);
+        assert!((m[2] - 20.0 / 3.0).abs() < 1e-12);
+        assert_eq!(moving_average(&v, 1), v.to_vec());
+    }
+}

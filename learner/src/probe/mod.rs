@@ -1,0 +1,180 @@
+//! Transfer probes (SPEC §7): elastic-net linear read-outs of every layer of both encoders on the
+//! transfer sets, the best (layer, α) per task chosen on val, reported on test in the units of the
+//! paper's Table 1. `learner probe` writes `probe.json` into the run directory and prints a table.
+
+pub mod elastic_net;
+pub mod features;
+pub mod selection;
+pub mod task;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use rand::SeedableRng;
+use serde::Serialize;
+use shared::dataset::{TransferSet, SPLITS};
+use shared::model::Trainer;
+use shared::Config;
+
+use crate::checkpoint;
+use elastic_net::Solver;
+use features::Layer;
+use selection::{Split, TaskResult};
+use task::Task;
+
+/// Options of `learner probe`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ProbeArgs {
+    /// Run directory: its config.toml and checkpoints are read, probe.json is written.
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: PathBuf,
+    /// Checkpoint to probe (default: the newest valid one in DIR/checkpoints).
+    #[arg(long, value_name = "FILE")]
+    pub checkpoint: Option<PathBuf>,
+    /// Config (default: DIR/config.toml, the run's resolved config).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one config value, e.g. `--set evaluation.dataset_dir=data/cpu`; repeatable.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Probe the freshly initialised models instead of a checkpoint (a random-weights baseline).
+    #[arg(long, conflicts_with = "checkpoint")]
+    pub untrained: bool,
+    /// Use at most N examples of each split (a seeded random subset), for quick runs.
+    #[arg(long, value_name = "N")]
+    pub max_examples: Option<usize>,
+    /// libtorch threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// What `probe.json` holds.
+#[derive(Debug, Serialize)]
+pub struct ProbeReport {
+    pub run_dir: PathBuf,
+    pub checkpoint: Option<PathBuf>,
+    pub policy_version: Option<u64>,
+    pub variant: String,
+    pub profile: String,
+    pub dataset_dir: String,
+    pub alphas: Vec<f64>,
+    pub l1_ratio: f64,
+    pub max_examples: Option<usize>,
+    /// Every probed layer with its pooling.
+    pub layers: Vec<Layer>,
+    pub tasks: Vec<TaskResult>,
+    pub seconds: f64,
+}
+
+/// Entry point of `learner probe`.
+pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
+    let started = Instant::now();
+    let config_path = args.config.clone().unwrap_or_else(|| args.run_dir.join("config.toml"));
+    let config = Config::load(&config_path, &args.sets)?;
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    shared::model::init_torch(threads);
+    tch::manual_seed(config.training.seed as i64);
+    let device = shared::model::device(&config.training.device);
+    let mut trainer = Trainer::new(&config, device);
+    let (checkpoint, policy_version) = if args.untrained {
+        (None, None)
+    } else {
+        let (path, counters, state) = match &args.checkpoint {
+            Some(path) => {
+                let (c, s) = checkpoint::load(path)?;
+                (path.clone(), c, s)
+            }
+            None => checkpoint::newest(&args.run_dir.join("checkpoints")).with_context(|| {
+                format!("no valid checkpoint in {}/checkpoints (use --checkpoint or --untrained)", args.run_dir.display())
+            })?,
+        };
+        trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
+        tracing::info!(checkpoint = %path.display(), policy_version = counters.policy_version, "probing");
+        (Some(path), Some(counters.policy_version))
+    };
+    let models = &trainer.models;
+
+    let e = &config.evaluation;
+    let layers = features::layers(models, e.probe_pool);
+    for l in layers.iter().filter(|l| l.pooled_further) {
+        tracing::warn!(layer = %l.name, pooled = ?l.pooled, dim = l.dim, "pooled below probe_pool to stay under {} dims", features::MAX_DIM);
+    }
+    let size = [config.playroom.image_height as i64, config.playroom.image_width as i64];
+    let mut tasks = Vec::new();
+    for task in Task::ALL {
+        let dir = Path::new(&e.dataset_dir).join(task.set().dir_name());
+        let mut splits = Vec::with_capacity(3);
+        for (k, name) in SPLITS.iter().enumerate() {
+            let (manifest, split) = TransferSet::load(&dir, name).with_context(|| format!("reading the {} set", task.name()))?;
+            anyhow::ensure!(
+                [manifest.image_height as i64, manifest.image_width as i64] == size,
+                "{} holds {}×{} frames, the model takes {}×{}",
+                dir.display(), manifest.image_height, manifest.image_width, size[0], size[1]
+            );
+            let rows = args.max_examples.filter(|&m| m < split.len()).map(|m| subsample(split.len(), m, e.dataset_seed + k as u64));
+            splits.push(Split::new(task, &split, size, rows.as_deref(), device)?);
+        }
+        let splits: [Split; 3] = splits.try_into().map_err(|_| anyhow::anyhow!("three splits"))?;
+        let result = selection::evaluate(task, models, &layers, &splits, &e.probe_alphas, e.probe_l1_ratio, Solver::default());
+        tracing::info!(task = task.name(), layer = %result.layer, alpha = result.alpha, val = result.val, test = result.test, seconds = result.seconds, "task probed");
+        tasks.push(result);
+    }
+
+    let report = ProbeReport {
+        run_dir: args.run_dir.clone(),
+        checkpoint,
+        policy_version,
+        variant: config.model.variant.to_string(),
+        profile: config.profile.clone(),
+        dataset_dir: e.dataset_dir.clone(),
+        alphas: e.probe_alphas.clone(),
+        l1_ratio: e.probe_l1_ratio,
+        max_examples: args.max_examples,
+        layers,
+        tasks,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    let path = args.run_dir.join("probe.json");
+    std::fs::create_dir_all(&args.run_dir).with_context(|| format!("creating {}", args.run_dir.display()))?;
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("writing {}", path.display()))?;
+    println!("{}", table(&report));
+    println!("wrote {}", path.display());
+    Ok(report)
+}
+
+/// `m` of `n` row indices, sorted, the same for the same seed.
+fn subsample(n: usize, m: usize, seed: u64) -> Vec<usize> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut rows = rand::seq::index::sample(&mut rng, n, m).into_vec();
+    rows.sort_unstable();
+    rows
+}
+
+/// The report as a text table: the chosen probe per task, then every layer's val figure.
+pub fn table(r: &ProbeReport) -> String {
+    let mut s = format!(
+        "{} ({}), {}\n{:<26} {:>10} {:>9} {:>9} {:>9}\n",
+        r.variant,
+        r.profile,
+        r.checkpoint.as_ref().map_or("untrained".to_string(), |p| format!("checkpoint {}", p.display())),
+        "task", "layer", "alpha", "val", "test"
+    );
+    for t in &r.tasks {
+        s += &format!("{:<26} {:>10} {:>9.0e} {:>9.2} {:>9.2}\n", t.figure, t.layer, t.alpha, t.val, t.test);
+    }
+    s += &format!("\nval figure per layer (best α){}\n{:<10}", if r.max_examples.is_some() { ", subsampled" } else { "" }, "layer");
+    for t in &r.tasks {
+        s += &format!(" {:>13}", t.task);
+    }
+    for (i, l) in r.layers.iter().enumerate() {
+        s += &format!("\n{:<10}", l.name);
+        for t in &r.tasks {
+            s += &format!(" {:>13.2}", t.layers[i].val);
+        }
+        if l.pooled_further {
+            s += &format!("  (pooled to {}×{})", l.pooled[0], l.pooled[1]);
+        }
+    }
+    s
+}

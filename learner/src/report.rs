@@ -1,0 +1,237 @@
+//! `learner report`: the paper's Table 1 with our figures beside it (SPEC §7), from run directories
+//! that `learner launch`, `learner validate` and `learner probe` filled. Writes `report.md` (table,
+//! figures, commands, config, machine, wall time) and `report.json` (one object per variant run).
+
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+
+/// Options of `learner report`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReportArgs {
+    /// A run directory to report on (repeatable, one per variant).
+    #[arg(long = "run-dir", value_name = "DIR", required = true)]
+    pub run_dirs: Vec<PathBuf>,
+    /// Where report.md and report.json go; figures are expected under OUT/figures.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Training minutes per run, as asked of the reproduction.
+    #[arg(long)]
+    pub minutes: Option<f64>,
+    /// Wall time of the whole reproduction, seconds.
+    #[arg(long)]
+    pub wall_s: Option<f64>,
+    /// The command that produced the runs, quoted in the report.
+    #[arg(long, default_value = "")]
+    pub command: String,
+}
+
+/// One variant run, as report.json holds it (units as in Table 1; None where not measured).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RunFigures {
+    pub variant: String,
+    pub minutes: Option<f64>,
+    pub updates: u64,
+    pub object_frequency: Option<f64>,
+    pub v_fwd_acc_easy: Option<f64>,
+    pub v_theta_acc_easy: Option<f64>,
+    pub v_fwd_acc_hard: Option<f64>,
+    pub v_theta_acc_hard: Option<f64>,
+    pub f_acc_hard: Option<f64>,
+    pub tau_acc_hard: Option<f64>,
+    pub presence_error: Option<f64>,
+    pub localization_px: Option<f64>,
+    pub recognition_acc: Option<f64>,
+}
+
+/// The paper's Table 1 (1 object), columns IDRW-RP, IDRW-SP, ID-RP, ID-SP, LF-SP.
+const PAPER_VARIANTS: [&str; 5] = ["IDRW-RP", "IDRW-SP", "ID-RP", "ID-SP", "LF-SP"];
+const PAPER: [(&str, &str, [f64; 5]); 10] = [
+    ("v_fwd acc, easy (%)", "v_fwd_acc_easy", [65.9, 56.0, 96.0, 95.3, 95.3]),
+    ("v_θ acc, easy (%)", "v_theta_acc_easy", [82.9, 75.2, 98.7, 98.4, 98.5]),
+    ("v_fwd acc, hard (%)", "v_fwd_acc_hard", [62.4, 69.2, 90.4, 95.9, 95.4]),
+    ("v_θ acc, hard (%)", "v_theta_acc_hard", [79.0, 80.0, 95.5, 98.2, 98.1]),
+    ("f acc, hard (%)", "f_acc_hard", [20.8, 33.1, 42.1, 51.1, 45.1]),
+    ("τ acc, hard (%)", "tau_acc_hard", [20.9, 32.1, 41.3, 43.2, 43.2]),
+    ("object frequency (%)", "object_frequency", [0.50, 47.9, 0.40, 61.1, 12.8]),
+    ("presence error (%)", "presence_error", [4.0, 3.0, 0.92, 0.92, 0.60]),
+    ("localisation error (px)", "localization_px", [15.04, 10.14, 5.94, 4.36, 5.94]),
+    ("recognition acc (%)", "recognition_acc", [13.0, 21.99, 12.3, 28.5, 18.7]),
+];
+
+fn read_csv(path: &Path) -> Vec<HashMap<String, String>> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Vec::new() };
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else { return Vec::new() };
+    let cols: Vec<String> = header.split(',').map(str::to_string).collect();
+    lines
+        .filter(|l| l.split(',').count() == cols.len())
+        .map(|l| cols.iter().cloned().zip(l.split(',').map(str::to_string)).collect())
+        .collect()
+}
+
+fn num(row: &HashMap<String, String>, k: &str) -> Option<f64> {
+    row.get(k)?.parse().ok().filter(|v: &f64| v.is_finite())
+}
+
+/// Share of play-state steps over the last tenth of the run's updates, in % — the state the agent
+/// reached, as the paper's "object frequency" reports it at the end of training.
+fn object_frequency(metrics: &[HashMap<String, String>]) -> Option<f64> {
+    let tail = &metrics[metrics.len() - metrics.len().div_ceil(10)..];
+    let v: Vec<f64> = tail.iter().filter_map(|r| num(r, "play_frequency")).collect();
+    (!v.is_empty()).then(|| 100.0 * v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Collect one run's figures from its directory.
+pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
+    let config = shared::Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading {}", dir.display()))?;
+    let metrics = read_csv(&dir.join("metrics.csv"));
+    let mut f = RunFigures { variant: config.model.variant.to_string(), minutes, ..RunFigures::default() };
+    if !metrics.is_empty() {
+        f.updates = metrics.last().and_then(|r| num(r, "update")).unwrap_or(0.0) as u64;
+        f.object_frequency = object_frequency(&metrics);
+    }
+    // Validation: the row of the newest evaluated checkpoint, accuracies in %.
+    if let Some(last) = read_csv(&dir.join("validation.csv")).iter().max_by_key(|r| num(r, "update").unwrap_or(0.0) as u64) {
+        let pct = |k: &str| num(last, k).map(|v| 100.0 * v);
+        f.v_fwd_acc_easy = pct("v_fwd_acc_easy");
+        f.v_theta_acc_easy = pct("v_theta_acc_easy");
+        f.v_fwd_acc_hard = pct("v_fwd_acc_hard");
+        f.v_theta_acc_hard = pct("v_theta_acc_hard");
+        f.f_acc_hard = pct("f_acc_hard");
+        f.tau_acc_hard = pct("tau_acc_hard");
+    }
+    if let Ok(text) = std::fs::read_to_string(dir.join("probe.json")) {
+        let probe: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}/probe.json", dir.display()))?;
+        for task in probe["tasks"].as_array().into_iter().flatten() {
+            let test = task["test"].as_f64();
+            match task["task"].as_str() {
+                Some("presence") => f.presence_error = test,
+                Some("localization") => f.localization_px = test,
+                Some("recognition") => f.recognition_acc = test,
+                _ => {}
+            }
+        }
+    }
+    Ok(f)
+}
+
+fn field(f: &RunFigures, key: &str) -> Option<f64> {
+    match key {
+        "v_fwd_acc_easy" => f.v_fwd_acc_easy,
+        "v_theta_acc_easy" => f.v_theta_acc_easy,
+        "v_fwd_acc_hard" => f.v_fwd_acc_hard,
+        "v_theta_acc_hard" => f.v_theta_acc_hard,
+        "f_acc_hard" => f.f_acc_hard,
+        "tau_acc_hard" => f.tau_acc_hard,
+        "object_frequency" => f.object_frequency,
+        "presence_error" => f.presence_error,
+        "localization_px" => f.localization_px,
+        "recognition_acc" => f.recognition_acc,
+        _ => None,
+    }
+}
+
+/// Table 1 as markdown: for each variant in the paper's order, the paper's figure and ours.
+pub fn table(runs: &[RunFigures]) -> String {
+    let mut s = String::from("| task |");
+    for v in PAPER_VARIANTS {
+        let _ = write!(s, " {v} paper | {v} ours |");
+    }
+    s.push_str("\n| --- |");
+    s.push_str(&" ---: | ---: |".repeat(PAPER_VARIANTS.len()));
+    s.push('\n');
+    for (label, key, paper) in PAPER {
+        let _ = write!(s, "| {label} |");
+        for (i, v) in PAPER_VARIANTS.iter().enumerate() {
+            let ours = runs.iter().find(|r| r.variant == *v).and_then(|r| field(r, key));
+            let ours = ours.map_or("–".to_string(), |x| format!("{x:.1}"));
+            let _ = write!(s, " {} | {ours} |", paper[i]);
+        }
+        s.push('\n');
+    }
+    let _ = write!(s, "| updates trained |");
+    for v in PAPER_VARIANTS {
+        let u = runs.iter().find(|r| r.variant == v).map_or("–".to_string(), |r| r.updates.to_string());
+        let _ = write!(s, " | {u} |");
+    }
+    s.push('\n');
+    s
+}
+
+fn machine() -> String {
+    let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into());
+    let mem_gib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| t.lines().next().and_then(|l| l.split_whitespace().nth(1)).and_then(|k| k.parse::<f64>().ok()))
+        .map_or(0.0, |kib| kib / 1024.0 / 1024.0);
+    format!("{cpus} CPUs ({model}), {mem_gib:.0} GiB memory, no GPU used")
+}
+
+pub fn report(args: &ReportArgs) -> Result<()> {
+    let runs: Vec<RunFigures> = args.run_dirs.iter().map(|d| run_figures(d, args.minutes)).collect::<Result<_>>()?;
+    std::fs::create_dir_all(&args.out)?;
+    std::fs::write(args.out.join("report.json"), serde_json::to_string_pretty(&runs)? + "\n")?;
+
+    let mut md = String::from("# Reproduction of Table 1\n\n");
+    let _ = writeln!(md, "Machine: {}.", machine());
+    if let Some(w) = args.wall_s {
+        let _ = writeln!(md, "Wall time of the whole reproduction: {:.0} minutes.", w / 60.0);
+    }
+    if let Some(m) = args.minutes {
+        let _ = writeln!(md, "Each variant trained for {m} minutes with 16 actors.");
+    }
+    md.push_str("\nAccuracies of the newest evaluated checkpoint on the ID validation sets; object frequency is the ");
+    md.push_str("share of play-state steps over the last tenth of training; transfer figures are test-set figures of ");
+    md.push_str("the best (layer, α) per task chosen on validation. `–`: not measured.\n\n");
+    md.push_str(&table(&runs));
+    md.push_str("\n## Figures\n\n");
+    for name in ["wm_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
+        if args.out.join("figures").join(format!("{name}.png")).exists() {
+            let _ = writeln!(md, "![{name}](figures/{name}.png)\n");
+        }
+    }
+    md.push_str("## How it was made\n\n```sh\n");
+    md.push_str(&args.command);
+    md.push_str("\n```\n\n");
+    if let Some(dir) = args.run_dirs.first() {
+        let config = std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default();
+        md.push_str("The config of the first run (the others differ in `model.variant` and the service prefix):\n\n```toml\n");
+        md.push_str(&config);
+        md.push_str("```\n");
+    }
+    std::fs::write(args.out.join("report.md"), md)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_puts_our_figures_beside_the_papers() {
+        let runs = vec![RunFigures { variant: "ID-SP".into(), updates: 10, object_frequency: Some(42.04), ..Default::default() }];
+        let t = table(&runs);
+        let row = t.lines().find(|l| l.starts_with("| object frequency")).unwrap();
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        // task, then (paper, ours) for IDRW-RP, IDRW-SP, ID-RP, ID-SP, LF-SP.
+        assert_eq!(cells[8], "61.1");
+        assert_eq!(cells[9], "42.0");
+        assert_eq!(cells[3], "–", "IDRW-RP was not run");
+    }
+
+    #[test]
+    fn object_frequency_is_the_tail_mean_in_percent() {
+        let rows: Vec<HashMap<String, String>> = (0..20)
+            .map(|i| HashMap::from([("play_frequency".to_string(), if i < 18 { "0.0" } else { "0.5" }.to_string())]))
+            .collect();
+        assert_eq!(object_frequency(&rows), Some(50.0));
+    }
+}
