@@ -11,7 +11,11 @@
 //!
 //! The step is 1/L from a Lipschitz bound of the smooth part's gradient, so no line search is
 //! needed: λ_max(XᵀX)/N (+ α(1−ρ)) for least squares, and half of λ_max([X 1]ᵀ[X 1])/N for the
-//! softmax (Böhning's bound on its Hessian). λ_max comes from power iteration.
+//! softmax (Böhning's bound on its Hessian).
+//!
+//! The Gram matrix G = XᵀX/N [D,D] is formed once per design: λ_max is read off its spectrum, least
+//! squares iterates on G (D²K per step instead of 2NDK), and the ridge path that screens layers
+//! ([`Design::ridge`]) is closed form in G's eigenbasis.
 
 use tch::{Kind, Tensor};
 
@@ -69,12 +73,18 @@ impl Standardizer {
     }
 }
 
-/// A train split, standardised, with the largest eigenvalue of XᵀX/N that sets the step size.
+/// A train split, standardised, with its Gram matrix and that matrix's spectrum.
 #[derive(Debug)]
 pub struct Design {
+    /// [N,D], contiguous.
     x: Tensor,
     standardizer: Standardizer,
-    /// λ_max(XᵀX/N) of the standardised X.
+    /// XᵀX/N [D,D] of the standardised X.
+    gram: Tensor,
+    /// G = Q diag(λ) Qᵀ: eigenvalues [D] ascending, eigenvectors [D,D].
+    eigenvalues: Tensor,
+    eigenvectors: Tensor,
+    /// λ_max(XᵀX/N), with a margin for rounding: a step above 1/L can make FISTA diverge.
     curvature: f64,
 }
 
@@ -94,9 +104,14 @@ impl Design {
     /// Standardise `x` [N,D] (f32 or f64) on itself.
     pub fn new(x: &Tensor) -> Design {
         let standardizer = Standardizer::fit(x);
-        let x = standardizer.apply(x);
-        let curvature = largest_eigenvalue(&x);
-        Design { x, standardizer, curvature }
+        let x = standardizer.apply(x).contiguous();
+        let (n, d) = (x.size()[0], x.size()[1]);
+        let gram = if n == 0 { Tensor::zeros([d, d], (x.kind(), x.device())) } else { x.tr().matmul(&x) / n as f64 }; // [D,D]
+        // eigh reads one triangle; rounding can make the two differ, so it is told which.
+        let (eigenvalues, eigenvectors) = gram.linalg_eigh("L"); // [D], [D,D]
+        let top = if d == 0 { 0.0 } else { eigenvalues.max().double_value(&[]) };
+        let curvature = if top > 1e-30 { top * 1.01 } else { 1.0 };
+        Design { x, standardizer, gram, eigenvalues, eigenvectors, curvature }
     }
 
     pub fn rows(&self) -> i64 {
@@ -118,14 +133,32 @@ impl Design {
         let xty = self.x.tr().matmul(&yc) / n; // [D,K]
         let l2 = penalty.alpha * (1.0 - penalty.l1_ratio);
         let lipschitz = self.curvature + l2;
-        let x = &self.x;
+        let gram = &self.gram;
         let grad = |w: &Tensor, _b: &Tensor| {
-            let gw = x.tr().matmul(&x.matmul(w)) / n - &xty + w * l2; // [D,K]
+            let gw = gram.matmul(w) - &xty + w * l2; // [D,K]
             (gw, None)
         };
         let start = warm.map(|p| p.weight.shallow_clone()).unwrap_or_else(|| xty.zeros_like());
         let (weight, bias, iterations, converged) = fista(start, bias, grad, lipschitz, penalty, solver);
         LinearProbe { objective: Objective::Regression, weight, bias, iterations, converged }
+    }
+
+    /// Ridge least squares on `y` [N,K] for every λ in `lambdas`, in closed form:
+    /// W(λ) = Q diag(1/(λᵢ+λ)) Qᵀ XᵀY/N. It is the elastic net at ρ = 0, and cheap enough to rank
+    /// every layer before the full α grid runs on the best few.
+    pub fn ridge(&self, y: &Tensor, lambdas: &[f64]) -> Vec<LinearProbe> {
+        let n = self.rows().max(1) as f64;
+        let y = y.to_kind(self.x.kind());
+        let bias = y.mean_dim(0, false, y.kind()); // [K]
+        let projected = self.eigenvectors.tr().matmul(&(self.x.tr().matmul(&(&y - &bias)) / n)); // [D,K]
+        lambdas
+            .iter()
+            .map(|&lambda| {
+                let shrink = (&self.eigenvalues + lambda).reciprocal().unsqueeze(1); // [D,1]
+                let weight = self.eigenvectors.matmul(&(&projected * shrink)); // [D,K]
+                LinearProbe { objective: Objective::Regression, weight, bias: bias.shallow_clone(), iterations: 0, converged: true }
+            })
+            .collect()
     }
 
     /// Multinomial logistic regression on `labels` [N] (i64, in 0..classes).
@@ -233,32 +266,6 @@ fn fista(
         (w, b) = (w_next, b_next);
     }
     (w, b, solver.max_iter, false)
-}
-
-/// λ_max(XᵀX/N) by power iteration, with a 10% margin: power iteration approaches it from below,
-/// and a step above 1/L can make FISTA diverge.
-fn largest_eigenvalue(x: &Tensor) -> f64 {
-    let (n, d) = (x.size()[0], x.size()[1]);
-    if n == 0 || d == 0 {
-        return 1.0;
-    }
-    let v = Tensor::ones([d, 1], (x.kind(), x.device())) + Tensor::rand([d, 1], (x.kind(), x.device()));
-    let mut v = &v / v.norm();
-    let mut lambda = 0.0;
-    for _ in 0..100 {
-        let u = x.tr().matmul(&x.matmul(&v)) / n as f64; // [D,1]
-        let norm = u.norm().double_value(&[]);
-        if norm <= 1e-30 {
-            return 1.0;
-        }
-        let converged = (norm - lambda).abs() <= 1e-6 * norm;
-        lambda = norm;
-        v = u / norm;
-        if converged {
-            break;
-        }
-    }
-    lambda * 1.1
 }
 
 #[cfg(test)]

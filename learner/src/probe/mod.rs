@@ -1,9 +1,14 @@
 //! Transfer probes (SPEC §7): elastic-net linear read-outs of every layer of both encoders on the
 //! transfer sets, the best (layer, α) per task chosen on val, reported on test in the units of the
 //! paper's Table 1. `learner probe` writes `probe.json` into the run directory and prints a table.
+//!
+//! Every layer is first screened with a closed-form ridge probe on val; the elastic-net α grid
+//! runs on the `--screen-keep` best layers per task (default 3), which is what makes a cpu-size
+//! probe take minutes rather than hours. `--screen-keep 0` runs the grid on every layer.
 
 pub mod elastic_net;
 pub mod features;
+pub mod screen;
 pub mod selection;
 pub mod task;
 
@@ -44,6 +49,15 @@ pub struct ProbeArgs {
     /// Use at most N examples of each split (a seeded random subset), for quick runs.
     #[arg(long, value_name = "N")]
     pub max_examples: Option<usize>,
+    /// Fit on at most N train examples (a seeded random subset; val and test stay whole). The
+    /// default keeps a cpu-size probe within ~10 minutes on a loaded 2-core machine: encoding the
+    /// frames costs ~5 ms each there, and the softmax fits grow with N. 0: the whole train split.
+    #[arg(long, value_name = "N", default_value_t = 4000)]
+    pub train_examples: usize,
+    /// Run the elastic-net α grid on the N layers per task that a ridge screen ranks best on val
+    /// (0: on every layer, hours at the cpu profile's split sizes).
+    #[arg(long, value_name = "N", default_value_t = 3)]
+    pub screen_keep: usize,
     /// libtorch threads (default: every core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -61,6 +75,10 @@ pub struct ProbeReport {
     pub alphas: Vec<f64>,
     pub l1_ratio: f64,
     pub max_examples: Option<usize>,
+    /// Cap on the train examples the probes were fitted on (0: none).
+    pub train_examples: usize,
+    /// Layers per task that got the elastic-net α grid after the ridge screen (0: all).
+    pub screen_keep: usize,
     /// Every probed layer with its pooling.
     pub layers: Vec<Layer>,
     pub tasks: Vec<TaskResult>,
@@ -112,11 +130,13 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
                 "{} holds {}×{} frames, the model takes {}×{}",
                 dir.display(), manifest.image_height, manifest.image_width, size[0], size[1]
             );
-            let rows = args.max_examples.filter(|&m| m < split.len()).map(|m| subsample(split.len(), m, e.dataset_seed + k as u64));
+            let train_cap = (k == 0 && args.train_examples > 0).then_some(args.train_examples);
+            let cap = [args.max_examples, train_cap].into_iter().flatten().min();
+            let rows = cap.filter(|&m| m < split.len()).map(|m| subsample(split.len(), m, e.dataset_seed + k as u64));
             splits.push(Split::new(task, &split, size, rows.as_deref(), device)?);
         }
         let splits: [Split; 3] = splits.try_into().map_err(|_| anyhow::anyhow!("three splits"))?;
-        let result = selection::evaluate(task, models, &layers, &splits, &e.probe_alphas, e.probe_l1_ratio, Solver::default());
+        let result = selection::evaluate(task, models, &layers, &splits, &e.probe_alphas, e.probe_l1_ratio, Solver::default(), args.screen_keep);
         tracing::info!(task = task.name(), layer = %result.layer, alpha = result.alpha, val = result.val, test = result.test, seconds = result.seconds, "task probed");
         tasks.push(result);
     }
@@ -131,6 +151,8 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
         alphas: e.probe_alphas.clone(),
         l1_ratio: e.probe_l1_ratio,
         max_examples: args.max_examples,
+        train_examples: args.train_examples,
+        screen_keep: args.screen_keep,
         layers,
         tasks,
         seconds: started.elapsed().as_secs_f64(),
@@ -163,14 +185,20 @@ pub fn table(r: &ProbeReport) -> String {
     for t in &r.tasks {
         s += &format!("{:<26} {:>10} {:>9.0e} {:>9.2} {:>9.2}\n", t.figure, t.layer, t.alpha, t.val, t.test);
     }
-    s += &format!("\nval figure per layer (best α){}\n{:<10}", if r.max_examples.is_some() { ", subsampled" } else { "" }, "layer");
+    s += &format!(
+        "\nval figure per layer: ridge screen (best α) | elastic net (best α) where its grid ran{}\n{:<10}",
+        if r.max_examples.is_some() { ", subsampled" } else { "" },
+        "layer"
+    );
     for t in &r.tasks {
-        s += &format!(" {:>13}", t.task);
+        s += &format!(" {:>21}", t.task);
     }
     for (i, l) in r.layers.iter().enumerate() {
         s += &format!("\n{:<10}", l.name);
         for t in &r.tasks {
-            s += &format!(" {:>13.2}", t.layers[i].val);
+            let layer = &t.layers[i];
+            let net = layer.val.map_or(String::new(), |v| format!("| {v:.2}"));
+            s += &format!(" {:>11.2} {:<9}", layer.screen_val, net);
         }
         if l.pooled_further {
             s += &format!("  (pooled to {}×{})", l.pooled[0], l.pooled[1]);
