@@ -13,6 +13,7 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
+INVOCATION="scripts/reproduce.sh $*"
 
 PROFILE=cpu
 MINUTES=60
@@ -46,7 +47,7 @@ OUT="results/$PROFILE"
 RUNS="$OUT/runs"
 mkdir -p "$RUNS"
 START=$(date +%s)
-echo "$0 $*" >> "$OUT/command.txt"
+echo "$INVOCATION" >> "$OUT/command.txt"
 
 train() {
   local v="$1" dir="$RUNS/$1" resume=()
@@ -70,8 +71,13 @@ if [ "$TRAIN" = 1 ]; then
 fi
 
 [ "$EVAL" = 1 ] || exit 0
-echo "==> datasets ($CONFIG)"
-"$BIN/actor" dataset --config "$CONFIG"
+DATA="$(sed -n 's/^dataset_dir = "\(.*\)"/\1/p' "$CONFIG")"
+if [ -f "$DATA/id_easy/manifest.json" ] && [ -f "$DATA/recognition/manifest.json" ]; then
+  echo "==> datasets present in $DATA (delete it to regenerate)"
+else
+  echo "==> datasets ($CONFIG)"
+  "$BIN/actor" dataset --config "$CONFIG"
+fi
 
 for v in $VARIANTS; do
   dir="$RUNS/$v"

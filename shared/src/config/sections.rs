@@ -154,6 +154,10 @@ pub struct ModelConfig {
     /// Output channels of each conv layer of an encoder, one entry per layer (paper: 12 layers,
     /// a 2-stride max-pool after every other one).
     pub encoder_channels: Vec<i64>,
+    /// Stop after this many max-pools (absent: a pool after every other layer, the paper's). Six
+    /// pools leave 64×64 frames a 1×1 top layer, where where-things-are — what ego-motion is read
+    /// from — has to survive in the channels alone; a cap keeps a spatial map (ours, optional).
+    pub max_pools: Option<usize>,
     /// Width of the encoder's fully connected output (ours).
     pub latent_dim: i64,
     /// Hidden width of the ID world model's 2-layer MLP (ours).
@@ -172,6 +176,7 @@ impl Default for ModelConfig {
         ModelConfig {
             variant: Variant::IdSp,
             encoder_channels: channels,
+            max_pools: None,
             latent_dim: 256,
             id_hidden: 256,
             lf_hidden: 256,

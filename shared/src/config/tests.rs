@@ -123,6 +123,7 @@ fn validation_rules_name_field_and_rule() {
         ("model.encoder_channels=[16, 16, 16]", "model.encoder_channels", "even number"),
         ("model.encoder_channels=[16, 0]", "model.encoder_channels", "entry 1 must be positive"),
         ("model.latent_dim=0", "model.latent_dim", "at least 1"),
+        ("model.max_pools=7", "model.max_pools", "at most half the conv layers (6)"),
         ("training.actors=0", "training.actors", "at least 1"),
         ("training.history_len=6", "training.history_len", "slice window"),
         ("training.learning_rate=0.0", "training.learning_rate", "positive"),

@@ -96,6 +96,9 @@ fn model(c: &Config) -> Check {
     for (i, &ch) in m.encoder_channels.iter().enumerate() {
         rule(ch > 0, "model.encoder_channels", || format!("entry {i} must be positive, got {ch}"))?;
     }
+    if let Some(p) = m.max_pools {
+        rule(p <= n / 2, "model.max_pools", || format!("must be at most half the conv layers ({}), got {p}", n / 2))?;
+    }
     at_least(m.latent_dim.max(0) as u64, 1, "model.latent_dim")?;
     at_least(m.id_hidden.max(0) as u64, 1, "model.id_hidden")?;
     at_least(m.lf_hidden.max(0) as u64, 1, "model.lf_hidden")?;

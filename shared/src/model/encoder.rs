@@ -32,14 +32,17 @@ fn pooled(side: i64) -> i64 {
 #[derive(Debug)]
 pub struct Encoder {
     convs: Vec<nn::Conv2D>,
+    /// Max-pools applied at most (None: after every other layer, as the paper).
+    max_pools: Option<i64>,
     fc: nn::Linear,
     /// Flattened size of the top conv layer (after its pool): the LF latent space.
     top_dim: i64,
 }
 
 impl Encoder {
-    /// `channels` has one entry per conv layer; frames are `height`×`width` RGB.
-    pub fn new(p: nn::Path, channels: &[i64], latent_dim: i64, height: i64, width: i64) -> Encoder {
+    /// `channels` has one entry per conv layer; frames are `height`×`width` RGB; `max_pools` caps
+    /// the pools (None: one after every other layer).
+    pub fn new(p: nn::Path, channels: &[i64], latent_dim: i64, height: i64, width: i64, max_pools: Option<i64>) -> Encoder {
         let mut convs = Vec::with_capacity(channels.len());
         let (mut h, mut w, mut cin) = (height, width, 3);
         for (i, &cout) in channels.iter().enumerate() {
@@ -50,19 +53,19 @@ impl Encoder {
                 ..Default::default()
             };
             convs.push(nn::conv2d(&p / format!("conv{i}"), cin, cout, 3, config));
-            if Self::pools_after(i) {
+            if Self::pools_after(i, max_pools) {
                 (h, w) = (pooled(h), pooled(w));
             }
             cin = cout;
         }
         let top_dim = cin * h * w;
         let fc = linear(&p / "fc", top_dim, latent_dim);
-        Encoder { convs, fc, top_dim }
+        Encoder { convs, max_pools, fc, top_dim }
     }
 
-    /// Every other layer (the 2nd, 4th, ...) is followed by a max-pool.
-    fn pools_after(layer: usize) -> bool {
-        layer % 2 == 1
+    /// Every other layer (the 2nd, 4th, ...) is followed by a max-pool, up to `max_pools` of them.
+    fn pools_after(layer: usize, max_pools: Option<i64>) -> bool {
+        layer % 2 == 1 && max_pools.is_none_or(|m| (layer as i64 / 2) < m)
     }
 
     pub fn top_dim(&self) -> i64 {
@@ -80,7 +83,7 @@ impl Encoder {
         let mut x = x.shallow_clone();
         for (i, conv) in self.convs.iter().enumerate() {
             x = conv.forward(&x).relu(); // [N,C_i,h,w]
-            if Self::pools_after(i) {
+            if Self::pools_after(i, self.max_pools) {
                 x = x.max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], true); // [N,C_i,ceil(h/2),ceil(w/2)]
             }
             each(&x);

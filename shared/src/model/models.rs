@@ -25,6 +25,9 @@ pub struct Architecture {
     pub horizon: i64,
     /// |C|+1, the classes of each self-model head.
     pub loss_classes: i64,
+    /// Cap on the encoder's max-pools (None, and absent in older files: the paper's every other layer).
+    #[serde(default)]
+    pub max_pools: Option<i64>,
 }
 
 impl Architecture {
@@ -41,6 +44,7 @@ impl Architecture {
             action_dim: c.action_dim() as i64,
             horizon: c.policy.horizon as i64,
             loss_classes: c.policy.loss_bins.len() as i64 + 1,
+            max_pools: m.max_pools.map(|p| p as i64),
         }
     }
 
@@ -115,7 +119,7 @@ impl Models {
         let arch = Architecture::from_config(config);
         let variant = config.model.variant;
         let encoder = |p: nn::Path| {
-            Encoder::new(p, &arch.encoder_channels, arch.latent_dim, arch.image_height, arch.image_width)
+            Encoder::new(p, &arch.encoder_channels, arch.latent_dim, arch.image_height, arch.image_width, arch.max_pools)
         };
         // Creation order fixes which random numbers each group draws; keep it.
         let mut wm_encoder_vs = nn::VarStore::new(device);

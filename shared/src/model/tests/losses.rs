@@ -113,10 +113,11 @@ fn step_loss_equals_the_batch_loss_of_the_same_window() {
 fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
     let _rng = super::rng_lock();
     tch::manual_seed(0);
-    for (h, w, top) in [(32, 32, 8), (64, 64, 8), (128, 170, 8 * 2 * 3)] {
+    // (h, w, max_pools, top): a cap of 4 pools keeps a 4×4 map of 64×64 frames.
+    for (h, w, pools, top) in [(32, 32, None, 8), (64, 64, None, 8), (128, 170, None, 8 * 2 * 3), (64, 64, Some(4), 8 * 4 * 4)] {
         let vs = tch::nn::VarStore::new(Device::Cpu);
         let channels = [2, 2, 2, 2, 4, 4, 4, 4, 8, 8, 8, 8];
-        let encoder = crate::model::Encoder::new(vs.root(), &channels, 5, h, w);
+        let encoder = crate::model::Encoder::new(vs.root(), &channels, 5, h, w, pools);
         assert_eq!(encoder.top_dim(), top, "{h}×{w}");
         let frames = Tensor::randint(256, [2, h, w, 3], (Kind::Uint8, Device::Cpu));
         let layers = encoder.forward_all(&frames);
