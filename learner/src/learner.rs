@@ -155,28 +155,28 @@ impl Learner {
         let listener: Listener<Svc> = self.transport.history_listener()?;
         let waitset = WaitSetBuilder::new().create::<Svc>().context("creating the WaitSet")?;
         let _data = waitset.attach_notification(&listener).context("attaching the history listener")?;
-        let tick = waitset
-            .attach_interval(Duration::from_millis(self.config.transport.dead_node_check_ms))
-            .context("attaching the dead-node interval")?;
-        let mut check_dead_nodes = true;
+        // The interval only wakes an idle learner; the checks below run by the clock, so a learner
+        // that always has data still notices dead actors and termination requests.
+        let interval = Duration::from_millis(self.config.transport.dead_node_check_ms);
+        let _tick = waitset.attach_interval(interval).context("attaching the dead-node interval")?;
+        let mut last_check: Option<Instant> = None;
         let stop = loop {
-            if check_dead_nodes {
+            if last_check.is_none_or(|t| t.elapsed() >= interval) {
                 self.check_dead_nodes();
-                check_dead_nodes = false;
+                last_check = Some(Instant::now());
             }
             self.receive()?;
             if let Some(stop) = self.train_available()? {
                 break stop;
             }
+            if self.transport.termination_requested() {
+                break Stop::Signal;
+            }
             // Sleep until an actor notifies, the interval fires, or a signal arrives.
             let waited = Instant::now();
             let result = waitset
-                .wait_and_process_once(|id| {
-                    if id.has_event_from(&tick) {
-                        check_dead_nodes = true;
-                    } else {
-                        let _ = listener.try_wait(|_| {});
-                    }
+                .wait_and_process_once(|_| {
+                    let _ = listener.try_wait(|_| {});
                     CallbackProgression::Continue
                 })
                 .context("waiting for actors")?;
