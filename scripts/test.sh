@@ -2,10 +2,18 @@
 # Run the whole test suite: set up what is missing (scripts/setup.sh), then test every crate of the
 # workspace in release mode (the same build the binaries use, so nothing is compiled twice).
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-shared config`.
+# The last line sums every test binary's result ("N passed, M failed"), since cargo's own last
+# line belongs to the (empty) doc tests.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 scripts/setup.sh
 source scripts/env.sh
 echo "==> cargo test --release --workspace $*"
-cargo test --release --workspace "$@"
+log="$(mktemp)"
+trap 'rm -f "$log"' EXIT
+status=0
+cargo test --release --workspace "$@" 2>&1 | tee "$log" || status=$?
+awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+     END { printf "%d passed, %d failed\n", p, f }' "$log"
+exit "$status"
