@@ -44,6 +44,11 @@ pub fn file_name(policy_version: u64) -> String {
     format!("ckpt-{policy_version:010}.bin")
 }
 
+/// The policy_version a checkpoint file name carries (`ckpt-<version>.bin`).
+pub fn version_of(path: &Path) -> Option<u64> {
+    path.file_name()?.to_str()?.strip_prefix("ckpt-")?.strip_suffix(".bin")?.parse().ok()
+}
+
 /// Write a checkpoint atomically into `dir`, keeping the newest `keep` (0: all); returns its path.
 pub fn save(dir: &Path, counters: &Counters, state: &[u8], keep: usize) -> Result<PathBuf, CheckpointError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
@@ -132,6 +137,12 @@ mod tests {
 
     fn counters(v: u64) -> Counters {
         Counters { policy_version: v, env_steps: 48 * v, variant: "ID-SP".into(), ..Counters::default() }
+    }
+
+    #[test]
+    fn file_names_carry_the_policy_version() {
+        assert_eq!(version_of(Path::new(&format!("/x/{}", file_name(1234)))), Some(1234));
+        assert_eq!(version_of(Path::new("/x/.ckpt-0000000001.bin.tmp")), None);
     }
 
     #[test]

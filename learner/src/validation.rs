@@ -212,11 +212,16 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
     let config = shared::Config::load(&config_path, &args.sets)?;
     shared::model::init_torch(config.training.threads);
     let validator = Validator::load(Path::new(&config.evaluation.dataset_dir), &args.run_dir)?;
-    let files = match &args.checkpoint {
+    let files: Vec<PathBuf> = match &args.checkpoint {
         Some(file) => vec![file.clone()],
-        None => checkpoint::list(&args.run_dir.join("checkpoints")).into_iter().rev().collect(),
+        None => {
+            let all: Vec<PathBuf> = checkpoint::list(&args.run_dir.join("checkpoints")).into_iter().rev().collect();
+            anyhow::ensure!(!all.is_empty(), "no checkpoints in {}", args.run_dir.join("checkpoints").display());
+            // Updates the live validation (or an earlier `validate`) already wrote are skipped.
+            let done = validated_updates(&args.run_dir.join(CSV));
+            all.into_iter().filter(|f| checkpoint::version_of(f).is_none_or(|v| !done.contains(&v))).collect()
+        }
     };
-    anyhow::ensure!(!files.is_empty(), "no checkpoints in {}", args.run_dir.join("checkpoints").display());
     let mut trainer = shared::model::Trainer::new(&config, shared::model::device(&config.training.device));
     let mut rows = Vec::with_capacity(files.len());
     for path in files {
@@ -231,6 +236,13 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
         rows.push(v);
     }
     Ok(rows)
+}
+
+/// The `update` column of an existing validation.csv.
+fn validated_updates(csv: &Path) -> std::collections::HashSet<u64> {
+    std::fs::read_to_string(csv)
+        .map(|t| t.lines().skip(1).filter_map(|l| l.split(',').next()?.parse().ok()).collect())
+        .unwrap_or_default()
 }
 
 fn scalars(v: &Validation) -> [(&'static str, f64); 8] {
@@ -352,6 +364,15 @@ mod tests {
         let text = std::fs::read_to_string(run.path().join(CSV)).unwrap();
         let updates: Vec<&str> = text.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
         assert_eq!(updates, ["10", "20"]);
+        // A second pass finds both updates in the CSV and evaluates nothing again.
+        save_more(&run, &trainer, 30);
+        let again = validate(&args).unwrap();
+        assert_eq!(again.iter().map(|r| r.update).collect::<Vec<_>>(), [30], "only the new checkpoint");
+    }
+
+    fn save_more(run: &tempfile::TempDir, trainer: &shared::model::Trainer, version: u64) {
+        let counters = checkpoint::Counters { policy_version: version, ..Default::default() };
+        checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
     }
 
     fn empty(kind: SetKind) -> IdSet {
