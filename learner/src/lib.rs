@@ -30,6 +30,31 @@ pub struct RunArgs {
     pub resume: bool,
 }
 
+/// The options of the commands that evaluate a trained run (`learner validate`, `learner probe`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct EvalArgs {
+    /// Run directory: its config.toml and checkpoints are read, results are written beside them.
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: PathBuf,
+    /// One checkpoint file (default: the run's own checkpoints).
+    #[arg(long, value_name = "FILE")]
+    pub checkpoint: Option<PathBuf>,
+    /// Config (default: DIR/config.toml, the run's resolved config).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override one config value, e.g. `--set evaluation.dataset_dir=data/cpu`; repeatable.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+impl EvalArgs {
+    /// The config to evaluate with: --config or the run's resolved config, with --set applied.
+    pub fn load_config(&self) -> Result<shared::Config, shared::ConfigError> {
+        let path = self.config.clone().unwrap_or_else(|| self.run_dir.join("config.toml"));
+        shared::Config::load(&path, &self.sets)
+    }
+}
+
 /// Entry point of `learner run`, callable in-process by tests.
 pub fn run(args: &RunArgs) -> anyhow::Result<learner::Stop> {
     let config = args.config.load()?;

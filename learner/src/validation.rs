@@ -191,34 +191,23 @@ impl Validator {
 /// Options of `learner validate`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ValidateArgs {
-    /// Run directory: its `config.toml`, `checkpoints/`, and the `validation.csv` rows are appended to.
-    #[arg(long, value_name = "DIR")]
-    pub run_dir: PathBuf,
-    /// One checkpoint file (default: every checkpoint in DIR/checkpoints, oldest first).
-    #[arg(long, value_name = "FILE")]
-    pub checkpoint: Option<PathBuf>,
-    /// Profile (default: the run's resolved DIR/config.toml).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Override one config value, e.g. `--set evaluation.dataset_dir=data/cpu`; repeatable.
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    pub sets: Vec<String>,
+    /// The run (rows are appended to its validation.csv); default: every checkpoint not yet in
+    /// validation.csv, oldest first.
+    #[command(flatten)]
+    pub run: crate::EvalArgs,
 }
 
-/// Entry point of `learner validate`: evaluate saved checkpoints post hoc, one `validation.csv`
-/// row each (update = the checkpoint's policy_version). TensorBoard is left to the live run.
 pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
-    let config_path = args.config.clone().unwrap_or_else(|| args.run_dir.join("config.toml"));
-    let config = shared::Config::load(&config_path, &args.sets)?;
+    let config = args.run.load_config()?;
     shared::model::init_torch(config.training.threads);
-    let validator = Validator::load(Path::new(&config.evaluation.dataset_dir), &args.run_dir)?;
-    let files: Vec<PathBuf> = match &args.checkpoint {
+    let validator = Validator::load(Path::new(&config.evaluation.dataset_dir), &args.run.run_dir)?;
+    let files: Vec<PathBuf> = match &args.run.checkpoint {
         Some(file) => vec![file.clone()],
         None => {
-            let all: Vec<PathBuf> = checkpoint::list(&args.run_dir.join("checkpoints")).into_iter().rev().collect();
-            anyhow::ensure!(!all.is_empty(), "no checkpoints in {}", args.run_dir.join("checkpoints").display());
+            let all: Vec<PathBuf> = checkpoint::list(&args.run.run_dir.join("checkpoints")).into_iter().rev().collect();
+            anyhow::ensure!(!all.is_empty(), "no checkpoints in {}", args.run.run_dir.join("checkpoints").display());
             // Updates the live validation (or an earlier `validate`) already wrote are skipped.
-            let done = validated_updates(&args.run_dir.join(CSV));
+            let done = validated_updates(&args.run.run_dir.join(CSV));
             all.into_iter().filter(|f| checkpoint::version_of(f).is_none_or(|v| !done.contains(&v))).collect()
         }
     };
@@ -357,7 +346,8 @@ mod tests {
             let counters = checkpoint::Counters { policy_version: version, ..Default::default() };
             checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
         }
-        let args = ValidateArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] };
+        let eval = crate::EvalArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] };
+        let args = ValidateArgs { run: eval };
         let rows = validate(&args).unwrap();
         assert_eq!(rows.iter().map(|r| r.update).collect::<Vec<_>>(), [10, 20]);
         assert_eq!(rows[0].easy, rows[1].easy, "the same weights score the same");

@@ -20,7 +20,6 @@ use rand::SeedableRng;
 use serde::Serialize;
 use shared::dataset::{TransferSet, SPLITS};
 use shared::model::Trainer;
-use shared::Config;
 
 use crate::checkpoint;
 use elastic_net::Solver;
@@ -31,18 +30,9 @@ use task::Task;
 /// Options of `learner probe`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ProbeArgs {
-    /// Run directory: its config.toml and checkpoints are read, probe.json is written.
-    #[arg(long, value_name = "DIR")]
-    pub run_dir: PathBuf,
-    /// Checkpoint to probe (default: the newest valid one in DIR/checkpoints).
-    #[arg(long, value_name = "FILE")]
-    pub checkpoint: Option<PathBuf>,
-    /// Config (default: DIR/config.toml, the run's resolved config).
-    #[arg(long, value_name = "FILE")]
-    pub config: Option<PathBuf>,
-    /// Override one config value, e.g. `--set evaluation.dataset_dir=data/cpu`; repeatable.
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    pub sets: Vec<String>,
+    /// The run (probe.json is written into its directory); default checkpoint: the newest valid one.
+    #[command(flatten)]
+    pub run: crate::EvalArgs,
     /// Probe the freshly initialised models instead of a checkpoint (a random-weights baseline).
     #[arg(long, conflicts_with = "checkpoint")]
     pub untrained: bool,
@@ -88,8 +78,7 @@ pub struct ProbeReport {
 /// Entry point of `learner probe`.
 pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     let started = Instant::now();
-    let config_path = args.config.clone().unwrap_or_else(|| args.run_dir.join("config.toml"));
-    let config = Config::load(&config_path, &args.sets)?;
+    let config = args.run.load_config()?;
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     shared::model::init_torch(threads);
     tch::manual_seed(config.training.seed as i64);
@@ -98,13 +87,13 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     let (checkpoint, policy_version) = if args.untrained {
         (None, None)
     } else {
-        let (path, counters, state) = match &args.checkpoint {
+        let (path, counters, state) = match &args.run.checkpoint {
             Some(path) => {
                 let (c, s) = checkpoint::load(path)?;
                 (path.clone(), c, s)
             }
-            None => checkpoint::newest(&args.run_dir.join("checkpoints")).with_context(|| {
-                format!("no valid checkpoint in {}/checkpoints (use --checkpoint or --untrained)", args.run_dir.display())
+            None => checkpoint::newest(&args.run.run_dir.join("checkpoints")).with_context(|| {
+                format!("no valid checkpoint in {}/checkpoints (use --checkpoint or --untrained)", args.run.run_dir.display())
             })?,
         };
         trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
@@ -142,7 +131,7 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     }
 
     let report = ProbeReport {
-        run_dir: args.run_dir.clone(),
+        run_dir: args.run.run_dir.clone(),
         checkpoint,
         policy_version,
         variant: config.model.variant.to_string(),
@@ -157,8 +146,8 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
         tasks,
         seconds: started.elapsed().as_secs_f64(),
     };
-    let path = args.run_dir.join("probe.json");
-    std::fs::create_dir_all(&args.run_dir).with_context(|| format!("creating {}", args.run_dir.display()))?;
+    let path = args.run.run_dir.join("probe.json");
+    std::fs::create_dir_all(&args.run.run_dir).with_context(|| format!("creating {}", args.run.run_dir.display()))?;
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("writing {}", path.display()))?;
     println!("{}", table(&report));
     println!("wrote {}", path.display());
