@@ -258,15 +258,23 @@ impl Transport {
     }
 
     pub fn history_notifier(&self) -> Result<Notifier<Svc>, TransportError> {
-        self.history_events
-            .notifier_builder()
-            .default_event_id(EventId::new(EVENT_DATA))
-            .create()
-            .map_err(|e| self.port_err("history (event)", &e))
+        self.notifier_on(&self.history_events, "history")
     }
 
     pub fn history_listener(&self) -> Result<Listener<Svc>, TransportError> {
-        self.history_events.listener_builder().create().map_err(|e| self.port_err("history (event)", &e))
+        self.listener_on(&self.history_events, "history")
+    }
+
+    fn notifier_on(&self, events: &event::PortFactory<Svc>, name: &str) -> Result<Notifier<Svc>, TransportError> {
+        events
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_DATA))
+            .create()
+            .map_err(|e| self.port_err(&format!("{name} (event)"), &e))
+    }
+
+    fn listener_on(&self, events: &event::PortFactory<Svc>, name: &str) -> Result<Listener<Svc>, TransportError> {
+        events.listener_builder().create().map_err(|e| self.port_err(&format!("{name} (event)"), &e))
     }
 
     /// The learner's weight publisher, sized for blobs of `max_len` bytes. Preallocation is capped:
@@ -300,15 +308,11 @@ impl Transport {
     }
 
     pub fn progress_notifier(&self) -> Result<Notifier<Svc>, TransportError> {
-        self.progress_events
-            .notifier_builder()
-            .default_event_id(EventId::new(EVENT_DATA))
-            .create()
-            .map_err(|e| self.port_err("progress (event)", &e))
+        self.notifier_on(&self.progress_events, "progress")
     }
 
     pub fn progress_listener(&self) -> Result<Listener<Svc>, TransportError> {
-        self.progress_events.listener_builder().create().map_err(|e| self.port_err("progress (event)", &e))
+        self.listener_on(&self.progress_events, "progress")
     }
 
     /// Publishers currently registered on `history` (alive actors, after dead-node cleanup).
