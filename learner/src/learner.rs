@@ -65,6 +65,8 @@ pub struct Learner {
     idle: Duration,
     last_status: Instant,
     actors_alive: usize,
+    /// Slices refused before a resume (the batcher counts this process's only).
+    refused_before: u64,
     /// `evaluation.record_losses`: per-slice losses for `learner calibrate`.
     loss_log: Option<LossLog>,
     /// The ID validation sets, when `evaluation.dataset_dir` holds them.
@@ -121,6 +123,7 @@ impl Learner {
             play2_steps: counters.play2_steps,
             distance_sum: counters.distance_sum,
         };
+        let refused_before = counters.slices_refused;
         let mut learner = Learner {
             incarnation: rand::rng().next_u64() | 1,
             last_row: (now, counters.policy_version, totals),
@@ -136,6 +139,7 @@ impl Learner {
             idle: Duration::ZERO,
             last_status: now,
             actors_alive: 0,
+            refused_before,
             loss_log,
             validator,
         };
@@ -291,7 +295,7 @@ impl Learner {
         let c = &mut self.state.counters;
         (c.env_steps, c.play_steps, c.play2_steps, c.distance_sum) =
             (totals.env_steps, totals.play_steps, totals.play2_steps, totals.distance_sum);
-        c.slices_refused = self.batcher.refused.total();
+        c.slices_refused = self.refused_before + self.batcher.refused.total();
         let row = Row {
             update: version,
             wall_s: now.duration_since(self.started).as_secs_f64(),
