@@ -24,8 +24,21 @@ fn field(e: &std::collections::HashMap<String, String>, k: &str) -> u64 {
     e.get(k).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("no numeric field {k} in {e:?}"))
 }
 
-/// Stop a launcher with SIGTERM and check it leaves no process or iceoryx2 file behind.
-fn stop_and_check_clean(mut launcher: std::process::Child, known_children: &[u32], shm_before: &std::collections::BTreeSet<String>) {
+/// No node or service of the run remains, and — when no other iceoryx2 user is on the machine to
+/// confuse the count — no file in /dev/shm that was not there before.
+fn check_nothing_left(prefix: &str, shm_before: &std::collections::BTreeSet<String>) {
+    let left = shared::transport::leftovers(prefix);
+    assert!(left.is_empty(), "iceoryx2 resources of the run remain: {left:?}");
+    if shared::transport::registered_nodes() == 0 {
+        let leaked: Vec<_> = shm_files().difference(shm_before).cloned().collect();
+        assert!(leaked.is_empty(), "iceoryx2 files left in /dev/shm: {leaked:?}");
+    } else {
+        eprintln!("note: another iceoryx2 user is on this machine; /dev/shm was checked per run only");
+    }
+}
+
+/// Stop a launcher with SIGTERM and check it leaves no process or iceoryx2 resource behind.
+fn stop_and_check_clean(mut launcher: std::process::Child, prefix: &str, known_children: &[u32], shm_before: &std::collections::BTreeSet<String>) {
     let mut all: Vec<u32> = known_children.to_vec();
     all.extend(children(launcher.id()).into_iter().map(|(p, _)| p));
     signal(launcher.id(), "TERM");
@@ -34,8 +47,7 @@ fn stop_and_check_clean(mut launcher: std::process::Child, known_children: &[u32
     for pid in all {
         assert!(!alive(pid), "child process {pid} outlived the launcher");
     }
-    let leaked: Vec<_> = shm_files().difference(shm_before).cloned().collect();
-    assert!(leaked.is_empty(), "iceoryx2 files left in /dev/shm: {leaked:?}");
+    check_nothing_left(prefix, shm_before);
 }
 
 #[test]
@@ -51,6 +63,8 @@ fn four_actors_and_a_learner_train_until_max_updates_and_leave_nothing_behind() 
         seen = children(launcher.id()).into_iter().map(|(p, _)| p).collect();
         seen.len() == 5
     });
+    // The per-run check sees the run while it is up, so an empty answer after it means something.
+    wait_for(LONG, "the run's iceoryx2 nodes", || shared::transport::leftovers("it-train").iter().any(|l| l.starts_with("node")));
     let status = wait_exit(&mut launcher, LONG);
     assert!(status.success(), "launch exited with {status}; learner log:\n{}", log(&run, "learner"));
 
@@ -70,8 +84,7 @@ fn four_actors_and_a_learner_train_until_max_updates_and_leave_nothing_behind() 
     for pid in seen {
         assert!(!alive(pid), "child {pid} outlived the launcher");
     }
-    let leaked: Vec<_> = shm_files().difference(&shm_before).cloned().collect();
-    assert!(leaked.is_empty(), "iceoryx2 files left in /dev/shm: {leaked:?}");
+    check_nothing_left("it-train", &shm_before);
 }
 
 #[test]
@@ -102,7 +115,7 @@ fn a_killed_actor_is_restarted_and_rejoins_with_current_weights() {
     let (slice_version, learner_version) = (field(rejoin, "slice_policy_version"), field(rejoin, "policy_version"));
     assert!(slice_version >= before as u64, "the restarted actor acted with stale weights v{slice_version} (training was at {before})");
     assert!(learner_version - slice_version <= 3, "rejoined with v{slice_version} while the learner was at v{learner_version}");
-    stop_and_check_clean(launcher, &[victim, restarted], &shm_before);
+    stop_and_check_clean(launcher, "it-kill-actor", &[victim, restarted], &shm_before);
 }
 
 #[test]
@@ -134,7 +147,7 @@ fn a_killed_learner_resumes_from_its_checkpoint_and_actors_carry_on() {
     for pid in &actors {
         assert!(alive(*pid), "actor {pid} died instead of waiting for the learner");
     }
-    stop_and_check_clean(launcher, &[learner], &shm_before);
+    stop_and_check_clean(launcher, "it-kill-learner", &[learner], &shm_before);
 }
 
 #[test]
@@ -178,5 +191,5 @@ fn malformed_slices_are_refused_counted_and_never_trained_on() {
     wait_for(LONG, "training to continue", || metrics(&run).len() >= n + 10);
     let losses = column(&metrics(&run), "loss_id");
     assert!(losses.iter().all(|l| l.is_finite()), "a refused NaN slice reached a model");
-    stop_and_check_clean(launcher, &[], &shm_before);
+    stop_and_check_clean(launcher, prefix, &[], &shm_before);
 }

@@ -124,12 +124,7 @@ fn iceoryx_config() -> &'static iceoryx2::config::Config {
 /// iceoryx2 keeps that one segment (`/dev/shm/iox2_*.global_mgmt`) on purpose; a stopped run should
 /// leave nothing behind. Returns true if it removed it.
 pub fn remove_idle_global_segment() -> bool {
-    let mut nodes = 0;
-    let _ = Node::<Svc>::list(iceoryx_config(), |_| {
-        nodes += 1;
-        CallbackProgression::Continue
-    });
-    if nodes > 0 {
+    if registered_nodes() > 0 {
         return false;
     }
     let Ok(entries) = std::fs::read_dir("/dev/shm") else { return false };
@@ -142,6 +137,45 @@ pub fn remove_idle_global_segment() -> bool {
         }
     }
     removed
+}
+
+/// Nodes of any process registered with iceoryx2 on this machine, alive or dead.
+pub fn registered_nodes() -> usize {
+    let mut nodes = 0;
+    let _ = Node::<Svc>::list(iceoryx_config(), |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    });
+    nodes
+}
+
+/// What of one run is still registered with iceoryx2 on this machine: its nodes (`*@prefix`,
+/// alive or dead) and its services (`prefix/...`). Empty once every process of the run has stopped
+/// and its resources are cleaned up — unlike a look at /dev/shm, this ignores other runs.
+pub fn leftovers(prefix: &str) -> Vec<String> {
+    use iceoryx2::service::Service as _;
+    let mut out = Vec::new();
+    let suffix = format!("@{prefix}");
+    let _ = Node::<Svc>::list(iceoryx_config(), |state| {
+        let details = match &state {
+            NodeState::Alive(v) => v.details().clone(),
+            NodeState::Dead(v) => v.details().clone(),
+            _ => None,
+        };
+        if let Some(name) = details.map(|d| d.name().to_string()).filter(|n| n.ends_with(&suffix)) {
+            out.push(format!("node {name}"));
+        }
+        CallbackProgression::Continue
+    });
+    let service_prefix = format!("{prefix}/");
+    let _ = Svc::list(iceoryx_config(), |d| {
+        let name = d.static_details.name().to_string();
+        if name.starts_with(&service_prefix) {
+            out.push(format!("service {name}"));
+        }
+        CallbackProgression::Continue
+    });
+    out
 }
 
 impl Transport {
