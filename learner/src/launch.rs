@@ -188,19 +188,26 @@ fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> Str
     )
 }
 
-/// SIGTERM to everyone (actors first, so the learner's final checkpoint sees no new slices), then
-/// SIGKILL whoever has not exited after 10 s. Every child is reaped.
+/// SIGTERM to everyone (actors first, so the learner's final checkpoint sees no new slices). Each
+/// group gets its own grace period — actors 10 s, then the learner 30 s for its last checkpoint —
+/// before SIGKILL; a shared deadline let slow-stopping actors use up the learner's time. Every child
+/// is reaped.
 async fn shutdown(learner: &mut Proc, actors: &mut [Proc]) {
     for a in actors.iter() {
         a.signal(libc::SIGTERM);
     }
     learner.signal(libc::SIGTERM);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    for p in actors.iter_mut().chain(std::iter::once(learner)) {
+    stop_within(actors, Duration::from_secs(10)).await;
+    stop_within(std::slice::from_mut(learner), Duration::from_secs(30)).await;
+}
+
+async fn stop_within(procs: &mut [Proc], grace: Duration) {
+    let deadline = Instant::now() + grace;
+    for p in procs.iter_mut() {
         if let Some(child) = p.child.as_mut() {
             let left = deadline.saturating_duration_since(Instant::now());
             if tokio::time::timeout(left, child.wait()).await.is_err() {
-                tracing::warn!(process = %p.name, "did not stop within 10 s; killing it");
+                tracing::warn!(process = %p.name, "did not stop within {} s; killing it", grace.as_secs());
                 let _ = child.kill().await;
             }
             p.child = None;
