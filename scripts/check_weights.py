@@ -38,7 +38,8 @@ def main():
         meta = f.metadata()
     arch = json.loads(meta["architecture"])
     H, W = arch["image_height"], arch["image_width"]
-    enc = Encoder(arch["encoder_channels"], arch["latent_dim"], H, W)
+    frames_in = 3 if arch.get("id_fusion", "late") == "early" else 1
+    enc = Encoder(arch["encoder_channels"], arch["latent_dim"], H, W, arch.get("max_pools"), frames_in)
     prefix = "wm.encoder."
     state = {k[len(prefix):]: v for k, v in load_file(path).items() if k.startswith(prefix)}
     enc.load_state_dict(state, strict=True)

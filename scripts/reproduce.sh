@@ -9,7 +9,9 @@
 #
 # Usage: scripts/reproduce.sh [--profile cpu] [--minutes M] [--variants "ID-SP ID-RP ..."]
 #                             [--parallel N] [--actors N] [--skip-train] [--skip-eval] [--bin DIR]
+#                             [--set SECTION.KEY=VALUE]...
 # --bin DIR runs binaries copied elsewhere (so rebuilding the tree cannot touch a running reproduction).
+# --set overrides the profile for every training run (repeatable), e.g. evaluation.record_losses=true.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -23,6 +25,7 @@ ACTORS=16
 TRAIN=1
 EVAL=1
 BIN=""
+SETS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --profile) PROFILE="$2"; shift 2 ;;
@@ -33,7 +36,8 @@ while [ $# -gt 0 ]; do
     --skip-train) TRAIN=0; shift ;;
     --skip-eval) EVAL=0; shift ;;
     --bin) BIN="$2"; shift 2 ;;
-    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --set) SETS+=(--set "$2"); shift 2 ;;
+    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "reproduce.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -56,7 +60,7 @@ train() {
   # SIGINT after M minutes: the launcher stops every process cleanly and the learner checkpoints.
   timeout -s INT "${MINUTES}m" "$BIN/learner" launch --config "$CONFIG" --run-dir "$dir" "${resume[@]}" \
     --set "model.variant=$v" --set "training.actors=$ACTORS" --set "training.keep_checkpoints=0" \
-    --set "transport.service_prefix=\"playroom-repro-$v\"" > "$dir.launch.log" 2>&1 || true
+    --set "transport.service_prefix=\"playroom-repro-$v\"" "${SETS[@]}" > "$dir.launch.log" 2>&1 || true
 }
 
 if [ "$TRAIN" = 1 ]; then

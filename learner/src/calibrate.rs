@@ -163,7 +163,15 @@ fn best_split(ego: &[f64], play: &[f64]) -> Option<f64> {
 /// The losses of `losses.csv`: (ego-motion, play), each step once.
 pub fn read_losses(path: &Path, min_policy_version: u64) -> Result<(Vec<f64>, Vec<f64>)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {} (record it with --set evaluation.record_losses=true)", path.display()))?;
-    let mut lines = text.lines();
+    // A run still writing (or one killed mid-line) leaves an unterminated last line: not a row yet.
+    let complete = match text.rfind('\n') {
+        Some(end) if end + 1 < text.len() => {
+            tracing::warn!(path = %path.display(), "skipping the unterminated last line (a run still writing?)");
+            &text[..=end]
+        }
+        _ => text.as_str(),
+    };
+    let mut lines = complete.lines();
     anyhow::ensure!(lines.next() == Some(HEADER), "{} does not start with `{HEADER}`", path.display());
     let (mut seen, mut ego, mut play) = (HashSet::new(), Vec::new(), Vec::new());
     for (i, line) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
@@ -293,5 +301,18 @@ mod tests {
         let c = calibrate(&args).unwrap();
         assert_eq!((c.ego_motion.count, c.play.count), (2, 2));
         assert!(dir.path().join("calibration.json").exists());
+    }
+
+    #[test]
+    fn a_run_still_writing_its_losses_can_be_calibrated() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = format!("{HEADER}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,12,");
+        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
+        let (ego, play) = read_losses(&dir.path().join(LOSSES_CSV), 0).unwrap();
+        assert_eq!((ego, play), (vec![0.1], vec![0.9]));
+        // A malformed complete line is still an error that names the line.
+        std::fs::write(dir.path().join(LOSSES_CSV), format!("{HEADER}\n0,7,10,x,0.1,0\n")).unwrap();
+        let e = read_losses(&dir.path().join(LOSSES_CSV), 0).unwrap_err();
+        assert!(format!("{e:#}").contains("line 2"), "{e:#}");
     }
 }

@@ -100,16 +100,14 @@ pub fn evaluate(models: &Models, set: &IdSet) -> SetScores {
         for start in (0..set.len()).step_by(BATCH) {
             let b = BATCH.min(set.len() - start);
             let frames = Tensor::from_slice(&set.frames[start * frame_len..(start + b) * frame_len])
-                .view([b as i64 * 3, h, w, 3])
-                .to_device(device); // [3B,H,W,3]
+                .view([b as i64, 3, h, w, 3])
+                .to_device(device); // [B,3,H,W,3]
             let masked = Tensor::from_slice(&set.masked_actions[start * 2 * a_set..(start + b) * 2 * a_set])
                 .view([b as i64, 2, a_set as i64])
                 .constant_pad_nd([0, (a_model - a_set) as i64])
                 .to_device(device); // [B,2,A]
-            let (_, z) = models.wm.encoder.forward(&frames);
-            let z = z.view([b as i64, 3, -1]); // [B,3,L]
             let (a_prev, a_cur) = (masked.select(1, 0), masked.select(1, 1)); // [B,A]
-            let logits = models.wm.id.forward(&z.select(1, 0), &z.select(1, 1), &z.select(1, 2), &a_prev); // [B,A,3]
+            let (logits, _) = models.wm.id_forward(&frames, &a_prev, false); // [B,A,3]
             loss_sum += InverseDynamics::loss(&logits, &a_cur).sum(Kind::Double).double_value(&[]);
             counts.add(&logits, &thresh_action(&a_cur));
         }

@@ -27,6 +27,9 @@ struct Args {
     /// Skip the PyTorch comparison.
     #[arg(long)]
     no_pytorch: bool,
+    /// Also write the figures as one flat JSON object (keys end in the profile's name).
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 /// Median milliseconds of `runs` calls after one warm-up.
@@ -119,6 +122,7 @@ fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     model::init_torch(1);
     tch::manual_seed(0);
+    let mut out = serde_json::Map::new();
     for path in &args.config {
         let mut config = Config::load(path, &args.sets)?;
         let (h, w) = (config.playroom.image_height, config.playroom.image_width);
@@ -133,15 +137,24 @@ fn main() -> anyhow::Result<()> {
             config.training.batch_size,
             tch::get_num_threads()
         );
+        let name = config.profile.clone();
+        let mut put = |key: &str, value: f64| {
+            out.insert(format!("{key}_{name}"), serde_json::json!(value));
+        };
         for horizon in [5, 40] {
             config.policy.horizon = horizon;
-            println!("policy decision (encode 1 frame + K = {} candidates), T = {horizon:>2}: {:8.2} ms", config.policy.candidates, decision_ms(&config));
+            let ms = decision_ms(&config);
+            println!("policy decision (encode 1 frame + K = {} candidates), T = {horizon:>2}: {ms:8.2} ms", config.policy.candidates);
+            put(&format!("decision_ms_t{horizon}"), ms);
         }
         config.policy.horizon = 5;
         let (loss, encode) = step_loss_ms(&config);
         println!("actor per-step WM loss (from cached encodings):            {loss:8.3} ms");
         println!("  (encoding one frame with both encoders, counted above):  {encode:8.2} ms");
+        put("step_loss_ms", loss);
+        put("encode_ms", encode);
         let ours = update_ms(&config, args.updates);
+        put("learner_update_ms", ours);
         println!("learner update, batch {} (ours, tch):                      {ours:8.1} ms", config.training.batch_size);
         if !args.no_pytorch {
             match pytorch_ms(&config, args.updates, false).and_then(|a| Ok((a, pytorch_ms(&config, args.updates, true)?))) {
@@ -151,10 +164,17 @@ fn main() -> anyhow::Result<()> {
                     println!("learner update, batch {b} (PyTorch, our malloc setting):    {tuned:8.1} ms");
                     println!("ratio ours / PyTorch stock:                                 {:8.3}", ours / stock);
                     println!("ratio ours / PyTorch with our malloc setting:               {:8.3}", ours / tuned);
+                    put("pytorch_update_ms", stock);
+                    put("pytorch_update_ms_same_malloc", tuned);
+                    put("learner_ratio_vs_pytorch", ours / stock);
+                    put("learner_ratio_vs_pytorch_same_malloc", ours / tuned);
                 }
                 Err(e) => println!("PyTorch comparison unavailable: {e:#}"),
             }
         }
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&serde_json::Value::Object(out))?)?;
     }
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! `actor bench`: single-threaded steps per second of one playroom for physics only, render only
-//! (including the readback) and both, for a profile.
+//! (including the readback) and both, for a profile; how often a random policy meets an object;
+//! and the full actor step stage by stage (policy T = the profile's and T = 40).
 
 use std::time::Instant;
 
@@ -8,6 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use shared::ConfigArgs;
 
+use super::step_bench;
 use crate::playroom::Playroom;
 
 /// Options of `actor bench`.
@@ -18,6 +20,12 @@ pub struct BenchArgs {
     /// Steps timed per measurement.
     #[arg(long, default_value_t = 2000)]
     pub steps: usize,
+    /// Full actor steps timed per stage breakdown (0: skip the breakdown).
+    #[arg(long, default_value_t = 300)]
+    pub actor_steps: usize,
+    /// Also write the figures as one flat JSON object (keys end in the profile's name).
+    #[arg(long)]
+    pub json: Option<std::path::PathBuf>,
 }
 
 /// Entry point of `actor bench`.
@@ -55,7 +63,77 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     for (name, r) in [("physics only", physics), ("render only (incl. readback)", render), ("physics + render", both)] {
         println!("{name:<28} {r:>12.0} {:>12.3}", 1000.0 / r);
     }
+    let (in_view, play) = occupancy(&mut playroom, &mut rng, 10 * args.steps);
+    let name = &config.profile;
+    let mut out = serde_json::Map::new();
+    let mut put = |key: &str, value: f64| {
+        out.insert(format!("{key}_{name}"), serde_json::json!(value));
+    };
+    put("physics_steps_per_s", physics);
+    put("render_steps_per_s", render);
+    put("env_steps_per_s", both);
+    put("random_policy_in_view_share", in_view);
+    put("random_policy_play_share", play);
+    if args.actor_steps > 0 {
+        let mut horizons = vec![config.policy.horizon];
+        if !horizons.contains(&40) {
+            horizons.push(40);
+        }
+        for horizon in horizons {
+            let mut c = config.clone();
+            c.policy.horizon = horizon;
+            let stages = step_bench::run(&c, args.actor_steps)?;
+            println!("full actor step, K = {}, T = {horizon}, one thread: {:.0} steps/s", c.policy.candidates, stages.steps_per_s());
+            for (stage, ms) in stages.rows() {
+                println!("  {stage:<26} {ms:>8.3} ms {:>6.1}%", 100.0 * ms / (1e3 * stages.total / stages.steps as f64));
+            }
+            println!(
+                "  neural-network share {:.1}%, overhead (history, publish, glue) {:.1}%",
+                100.0 * stages.network() / stages.total,
+                100.0 * stages.overhead() / stages.total
+            );
+            let suffix = if horizon == config.policy.horizon { String::new() } else { format!("_t{horizon}") };
+            put(&format!("actor_steps_per_s{suffix}"), stages.steps_per_s());
+            put(&format!("actor_network_share{suffix}"), stages.network() / stages.total);
+            put(&format!("actor_overhead_share{suffix}"), stages.overhead() / stages.total);
+            for (stage, ms) in stages.rows() {
+                let key: String = stage.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect();
+                let key = key.split('_').filter(|p| !p.is_empty()).collect::<Vec<_>>().join("_");
+                put(&format!("actor_ms_{key}{suffix}"), ms);
+            }
+        }
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&serde_json::Value::Object(out))?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     Ok(())
+}
+
+/// How often a random policy sees an object and is in a play state: the baseline the SP variants'
+/// play frequency is compared with, and the first thing room size and speeds change.
+/// Returns the shares of steps with an object in view and in a play state.
+fn occupancy(playroom: &mut Playroom, rng: &mut ChaCha8Rng, steps: usize) -> (f64, f64) {
+    let (mut in_view, mut near, mut play, mut distance) = (0usize, 0usize, 0usize, 0.0f64);
+    let delta = playroom.config().delta;
+    for _ in 0..steps {
+        let a: Vec<f32> = (0..playroom.action_dim()).map(|_| rng.random_range(-1.0..=1.0)).collect();
+        playroom.step(&a);
+        let truth = playroom.ground_truth();
+        in_view += (truth.n_in_view > 0) as usize;
+        play += (truth.n_actionable > 0) as usize;
+        near += truth.objects[..truth.n_objects as usize].iter().any(|o| o.distance <= delta) as usize;
+        distance += truth.mean_distance as f64;
+    }
+    let pct = |n: usize| 100.0 * n as f64 / steps as f64;
+    println!(
+        "random policy, {steps} steps: an object in view {:.2}%, within δ {:.2}%, play states {:.2}%, mean object distance {:.2} m",
+        pct(in_view),
+        pct(near),
+        pct(play),
+        distance / steps as f64
+    );
+    (in_view as f64 / steps as f64, play as f64 / steps as f64)
 }
 
 fn rate(steps: usize, f: impl FnOnce()) -> f64 {

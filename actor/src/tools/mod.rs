@@ -3,3 +3,4 @@
 pub mod bench;
 pub mod shapes;
 pub mod snapshot;
+pub mod step_bench;

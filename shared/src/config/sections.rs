@@ -145,6 +145,30 @@ impl Default for PlayroomConfig {
     }
 }
 
+/// The distribution of fresh conv weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ConvInit {
+    /// Glorot uniform, the paper's ("Xavier initialisation").
+    #[default]
+    Xavier,
+    /// He uniform for ReLU (fan-in, gain √2).
+    Kaiming,
+}
+
+/// Where the ID world model brings its three frames together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Fusion {
+    /// The paper's: each frame through the encoder alone, the latents concatenated.
+    #[default]
+    Late,
+    /// Ours: o_{t−1}, o_t, o_{t+1} stacked as 9 input channels of one encoder, so the first conv
+    /// layers can compare pixels across frames; single frames (probes, LF latents) enter as a
+    /// still window (the frame three times).
+    Early,
+}
+
 /// Network sizes and the variant (SPEC §3, §6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -158,6 +182,13 @@ pub struct ModelConfig {
     /// pools leave 64×64 frames a 1×1 top layer, where where-things-are — what ego-motion is read
     /// from — has to survive in the channels alone; a cap keeps a spatial map (ours, optional).
     pub max_pools: Option<usize>,
+    /// How fresh conv weights are drawn: `xavier` (the paper's) or `kaiming` (He et al.; keeps the
+    /// activations' scale through a deep plain ReLU stack, where Xavier halves it per layer).
+    pub conv_init: ConvInit,
+    /// How the ID world model fuses its frames (`late`: the paper's, `early`: ours). Measured on the
+    /// cpu profile (results/cpu/findings.md): late fusion stays at the majority class on ego-motion
+    /// for thousands of updates, early fusion leaves it within a few hundred.
+    pub id_fusion: Fusion,
     /// Width of the encoder's fully connected output (ours).
     pub latent_dim: i64,
     /// Hidden width of the ID world model's 2-layer MLP (ours).
@@ -177,6 +208,8 @@ impl Default for ModelConfig {
             variant: Variant::IdSp,
             encoder_channels: channels,
             max_pools: None,
+            conv_init: ConvInit::Xavier,
+            id_fusion: Fusion::Late,
             latent_dim: 256,
             id_hidden: 256,
             lf_hidden: 256,

@@ -5,12 +5,32 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
+use crate::config::ConvInit;
+
+/// How an encoder is built beyond its channel list.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EncoderOptions {
+    /// Cap on the max-pools (None: one after every other layer, the paper's).
+    pub max_pools: Option<i64>,
+    /// How the conv weights are drawn.
+    pub init: ConvInit,
+    /// Frames stacked on the channel axis per input: 1, or 3 for an early-fusion ID encoder.
+    pub frames_in: i64,
+}
+
 /// Xavier-uniform (Glorot) for a weight of shape [out, in, k...] (paper: Xavier initialisation);
 /// tch's default is Kaiming, so every layer of ours names its init.
 pub(crate) fn xavier(dims: &[i64]) -> nn::Init {
     let receptive: i64 = dims[2..].iter().product();
     let (fan_out, fan_in) = (dims[0] * receptive, dims[1] * receptive);
     let bound = (6.0 / (fan_in + fan_out) as f64).sqrt();
+    nn::Init::Uniform { lo: -bound, up: bound }
+}
+
+/// He (Kaiming) uniform for a ReLU layer's weight [out, in, k...]: variance 2 / fan_in.
+fn kaiming(dims: &[i64]) -> nn::Init {
+    let fan_in: i64 = dims[1..].iter().product();
+    let bound = (6.0 / fan_in as f64).sqrt();
     nn::Init::Uniform { lo: -bound, up: bound }
 }
 
@@ -37,18 +57,23 @@ pub struct Encoder {
     fc: nn::Linear,
     /// Flattened size of the top conv layer (after its pool): the LF latent space.
     top_dim: i64,
+    frames_in: i64,
 }
 
 impl Encoder {
-    /// `channels` has one entry per conv layer; frames are `height`×`width` RGB; `max_pools` caps
-    /// the pools (None: one after every other layer).
-    pub fn new(p: nn::Path, channels: &[i64], latent_dim: i64, height: i64, width: i64, max_pools: Option<i64>) -> Encoder {
+    /// `channels` has one entry per conv layer; frames are `height`×`width` RGB.
+    pub fn new(p: nn::Path, channels: &[i64], latent_dim: i64, height: i64, width: i64, options: EncoderOptions) -> Encoder {
+        let EncoderOptions { max_pools, init, frames_in } = options;
+        let frames_in = frames_in.max(1);
         let mut convs = Vec::with_capacity(channels.len());
-        let (mut h, mut w, mut cin) = (height, width, 3);
+        let (mut h, mut w, mut cin) = (height, width, 3 * frames_in);
         for (i, &cout) in channels.iter().enumerate() {
             let config = nn::ConvConfig {
                 padding: 1,
-                ws_init: xavier(&[cout, cin, 3, 3]),
+                ws_init: match init {
+                    ConvInit::Xavier => xavier(&[cout, cin, 3, 3]),
+                    ConvInit::Kaiming => kaiming(&[cout, cin, 3, 3]),
+                },
                 bs_init: nn::Init::Const(0.0),
                 ..Default::default()
             };
@@ -60,7 +85,7 @@ impl Encoder {
         }
         let top_dim = cin * h * w;
         let fc = linear(&p / "fc", top_dim, latent_dim);
-        Encoder { convs, max_pools, fc, top_dim }
+        Encoder { convs, max_pools, fc, top_dim, frames_in }
     }
 
     /// Every other layer (the 2nd, 4th, ...) is followed by a max-pool, up to `max_pools` of them.
@@ -72,9 +97,24 @@ impl Encoder {
         self.top_dim
     }
 
-    /// u8 frames [N,H,W,3] → float [N,3,H,W] in [0, 1], contiguous so convs take the NCHW kernels.
-    pub fn preprocess(frames: &Tensor) -> Tensor {
-        frames.permute([0, 3, 1, 2]).to_kind(Kind::Float).contiguous() / 255.0
+    /// Frames stacked per input (1, or 3 for early fusion).
+    pub fn frames_in(&self) -> i64 {
+        self.frames_in
+    }
+
+    /// u8 frames [N,H,W,3], or windows [N,k,H,W,3] with k = `frames_in`, → float [N,3k,H,W] in
+    /// [0, 1], contiguous so convs take the NCHW kernels. A multi-frame encoder given single frames
+    /// sees each as a still window (the frame k times).
+    pub fn preprocess(&self, frames: &Tensor) -> Tensor {
+        let size = frames.size();
+        let windows = if size.len() == 4 {
+            frames.unsqueeze(1).expand([size[0], self.frames_in, size[1], size[2], size[3]], false)
+        } else {
+            frames.shallow_clone()
+        }; // [N,k,H,W,3]
+        let s = windows.size();
+        assert_eq!(s[1], self.frames_in, "encoder takes {} frames per input, got {:?}", self.frames_in, s);
+        windows.permute([0, 1, 4, 2, 3]).reshape([s[0], 3 * s[1], s[2], s[3]]).to_kind(Kind::Float).contiguous() / 255.0
     }
 
     /// Conv stack on preprocessed input; calls `each` with every conv layer's output (after ReLU
@@ -91,9 +131,10 @@ impl Encoder {
         x
     }
 
-    /// u8 frames [N,H,W,3] → (top conv layer flattened [N,top_dim], latent [N,latent_dim]).
+    /// u8 frames [N,H,W,3] or windows [N,k,H,W,3] (see `preprocess`) → (top conv layer flattened
+    /// [N,top_dim], latent [N,latent_dim]).
     pub fn forward(&self, frames: &Tensor) -> (Tensor, Tensor) {
-        let x = Self::preprocess(frames); // [N,3,H,W]
+        let x = self.preprocess(frames); // [N,3k,H,W]
         let top = self.convs(&x, |_| {}).flatten(1, -1); // [N,top_dim]
         let latent = self.fc.forward(&top); // [N,latent_dim]
         (top, latent)
@@ -102,7 +143,7 @@ impl Encoder {
     /// Every layer's activations for the transfer probes: the 12 conv maps [N,C_i,h_i,w_i], then the
     /// latent [N,latent_dim].
     pub fn forward_all(&self, frames: &Tensor) -> Vec<Tensor> {
-        let x = Self::preprocess(frames);
+        let x = self.preprocess(frames);
         let mut layers = Vec::with_capacity(self.convs.len() + 1);
         let top = self.convs(&x, |t| layers.push(t.shallow_clone()));
         layers.push(self.fc.forward(&top.flatten(1, -1)));

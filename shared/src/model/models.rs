@@ -8,7 +8,8 @@ use tch::{nn, Device, Kind, Tensor};
 use super::encoder::Encoder;
 use super::self_model::SelfModel;
 use super::world_model::{InverseDynamics, LatentFuture, WorldModel};
-use crate::config::{Config, Variant};
+use super::encoder::EncoderOptions;
+use crate::config::{Config, Fusion, Variant};
 use crate::weights::{self, WeightsError, WeightsFile};
 
 /// Every number that fixes a tensor's shape; written into weight headers and compared on load.
@@ -28,6 +29,9 @@ pub struct Architecture {
     /// Cap on the encoder's max-pools (None, and absent in older files: the paper's every other layer).
     #[serde(default)]
     pub max_pools: Option<i64>,
+    /// Where the ID world model fuses its frames (absent in older files: late, the paper's).
+    #[serde(default)]
+    pub id_fusion: Fusion,
 }
 
 impl Architecture {
@@ -45,6 +49,7 @@ impl Architecture {
             horizon: c.policy.horizon as i64,
             loss_classes: c.policy.loss_bins.len() as i64 + 1,
             max_pools: m.max_pools.map(|p| p as i64),
+            id_fusion: m.id_fusion,
         }
     }
 
@@ -62,8 +67,10 @@ impl Architecture {
 /// The encodings of a batch of frames, computed once and shared by the WM loss and the policy.
 #[derive(Debug)]
 pub struct Encoding {
-    /// WM encoder latent [B,L].
-    pub wm: Tensor,
+    /// The u8 frames themselves [B,H,W,3] on the models' device (early fusion encodes the window).
+    pub frame: Tensor,
+    /// WM encoder latent [B,L] (late fusion only: early fusion has no per-frame ID latent).
+    pub wm: Option<Tensor>,
     /// WM encoder top conv layer, flattened [B,D]: the LF latent space (LF-SP only).
     pub wm_top: Option<Tensor>,
     /// SM encoder latent [B,Ls].
@@ -74,7 +81,8 @@ impl Encoding {
     /// Another handle on the same tensors (an actor keeps the encodings of its last frames).
     pub fn shallow_clone(&self) -> Encoding {
         Encoding {
-            wm: self.wm.shallow_clone(),
+            frame: self.frame.shallow_clone(),
+            wm: self.wm.as_ref().map(Tensor::shallow_clone),
             wm_top: self.wm_top.as_ref().map(Tensor::shallow_clone),
             sm: self.sm.shallow_clone(),
         }
@@ -83,7 +91,8 @@ impl Encoding {
     /// Row `i` as an encoding of one frame (B = 1); shares storage.
     pub fn row(&self, i: i64) -> Encoding {
         Encoding {
-            wm: self.wm.narrow(0, i, 1),
+            frame: self.frame.narrow(0, i, 1),
+            wm: self.wm.as_ref().map(|t| t.narrow(0, i, 1)),
             wm_top: self.wm_top.as_ref().map(|t| t.narrow(0, i, 1)),
             sm: self.sm.narrow(0, i, 1),
         }
@@ -114,18 +123,22 @@ impl std::fmt::Debug for Models {
 }
 
 impl Models {
-    /// Build fresh models with Xavier init, from tch's RNG (seed it with `tch::manual_seed`).
+    /// Build fresh models (conv init from `model.conv_init`, Xavier elsewhere) from tch's RNG
+    /// (seed it with `tch::manual_seed`).
     pub fn new(config: &Config, device: Device) -> Models {
         let arch = Architecture::from_config(config);
         let variant = config.model.variant;
-        let encoder = |p: nn::Path| {
-            Encoder::new(p, &arch.encoder_channels, arch.latent_dim, arch.image_height, arch.image_width, arch.max_pools)
+        let early = arch.id_fusion == Fusion::Early;
+        let encoder = |p: nn::Path, frames_in: i64| {
+            let options = EncoderOptions { max_pools: arch.max_pools, init: config.model.conv_init, frames_in };
+            Encoder::new(p, &arch.encoder_channels, arch.latent_dim, arch.image_height, arch.image_width, options)
         };
         // Creation order fixes which random numbers each group draws; keep it.
         let mut wm_encoder_vs = nn::VarStore::new(device);
-        let wm_encoder = encoder(wm_encoder_vs.root() / "wm" / "encoder");
+        let wm_encoder = encoder(wm_encoder_vs.root() / "wm" / "encoder", if early { 3 } else { 1 });
         let wm_id_vs = nn::VarStore::new(device);
-        let id = InverseDynamics::new(wm_id_vs.root() / "wm" / "id", arch.latent_dim, arch.action_dim, arch.id_hidden);
+        let latents = if early { 1 } else { 3 };
+        let id = InverseDynamics::new(wm_id_vs.root() / "wm" / "id", latents, arch.latent_dim, arch.action_dim, arch.id_hidden);
         let (lf_vs, lf) = if variant.has_latent_future() {
             let vs = nn::VarStore::new(device);
             let lf = LatentFuture::new(vs.root() / "lf", wm_encoder.top_dim(), arch.action_dim, arch.lf_hidden);
@@ -134,7 +147,7 @@ impl Models {
             (None, None)
         };
         let sm_vs = nn::VarStore::new(device);
-        let sm_encoder = encoder(sm_vs.root() / "sm" / "encoder");
+        let sm_encoder = encoder(sm_vs.root() / "sm" / "encoder", 1);
         let sm = SelfModel::new(
             sm_vs.root() / "sm",
             sm_encoder,
@@ -170,9 +183,16 @@ impl Models {
     pub fn encode(&self, frames: &Tensor) -> Encoding {
         tch::no_grad(|| {
             let frames = frames.to_device(self.device);
-            let (top, wm) = self.wm.encoder.forward(&frames); // [B,D], [B,L]
+            let lf = self.variant.has_latent_future();
+            // Early fusion: the ID latent needs the window, and the LF latent is the still window's.
+            let (top, wm) = if self.wm.early_fusion() && !lf {
+                (None, None)
+            } else {
+                let (top, wm) = self.wm.encoder.forward(&frames); // [B,D], [B,L]
+                (Some(top), (!self.wm.early_fusion()).then_some(wm))
+            };
             let (_, sm) = self.sm.encoder.forward(&frames); // [B,Ls]
-            Encoding { wm, wm_top: self.variant.has_latent_future().then_some(top), sm }
+            Encoding { frame: frames, wm, wm_top: if lf { top } else { None }, sm }
         })
     }
 
@@ -192,8 +212,13 @@ impl Models {
                     let prediction = lf.forward(&top(codes[0]), &top(codes[1]), &a_prev, &a_cur);
                     LatentFuture::loss(&prediction, &top(codes[2]))
                 }
+                None if self.wm.early_fusion() => {
+                    let window = Tensor::stack(&[&codes[0].frame, &codes[1].frame, &codes[2].frame], 1); // [1,3,H,W,3]
+                    InverseDynamics::loss(&self.wm.id_forward(&window, &a_prev, false).0, &a_cur)
+                }
                 None => {
-                    let logits = self.wm.id.forward(&codes[0].wm, &codes[1].wm, &codes[2].wm, &a_prev);
+                    let z = |e: &Encoding| e.wm.as_ref().expect("late-fusion encodings carry wm").shallow_clone();
+                    let logits = self.wm.id.forward(&[&z(codes[0]), &z(codes[1]), &z(codes[2])], &a_prev);
                     InverseDynamics::loss(&logits, &a_cur)
                 }
             };

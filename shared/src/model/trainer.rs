@@ -57,18 +57,12 @@ impl Models {
         let masked = batch.masked_actions.to_device(dev).to_kind(Kind::Float); // [B,2,A]
         let (a_prev, a_cur) = (masked.select(1, 0), masked.select(1, 1)); // [B,A]
 
-        // World model on o_{t−1}, o_t, o_{t+1}; a frozen encoder needs no graph.
-        let all = frames.flatten(0, 1); // [3B,H,W,3]
-        let (top, z) = if self.variant.frozen_encoder() {
-            tch::no_grad(|| self.wm.encoder.forward(&all))
-        } else {
-            self.wm.encoder.forward(&all)
-        };
-        let z = z.view([b, 3, -1]); // [B,3,L]
-        let id_logits = self.wm.id.forward(&z.select(1, 0), &z.select(1, 1), &z.select(1, 2), &a_prev); // [B,A,3]
+        // World model on o_{t−1}, o_t, o_{t+1}. A frozen (IDRW) encoder's variables do not require
+        // grad, so its pass records no graph while the head's does.
+        let (id_logits, tops) = self.wm.id_forward(&frames, &a_prev, self.wm.lf.is_some()); // [B,A,3], [B,3,D]
         let id = InverseDynamics::loss(&id_logits, &a_cur); // [B]
         let lf = self.wm.lf.as_ref().map(|lf| {
-            let top = top.detach().view([b, 3, -1]); // [B,3,D]
+            let top = tops.as_ref().expect("LF-SP asks for tops").detach(); // [B,3,D]
             let prediction = lf.forward(&top.select(1, 0), &top.select(1, 1), &a_prev, &a_cur); // [B,D]
             LatentFuture::loss(&prediction, &top.select(1, 2)) // [B]
         });

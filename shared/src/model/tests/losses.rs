@@ -4,7 +4,8 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke};
-use crate::config::Variant;
+use crate::config::{Fusion, Variant};
+use crate::model::encoder::EncoderOptions;
 use crate::model::{thresh_action, thresh_loss, InverseDynamics, LatentFuture, Models, SelfModel};
 
 fn i64s(t: &Tensor) -> Vec<i64> {
@@ -86,13 +87,15 @@ fn score_is_the_expected_bin_index_summed_over_heads() {
 }
 
 /// l_s from the actor's encodings equals the learner's per-example loss on the window
-/// (o_{s−2}, o_{s−1}, o_s; a_{s−2}, a_{s−1}), for the ID and the LF world model.
+/// (o_{s−2}, o_{s−1}, o_s; a_{s−2}, a_{s−1}), for the ID and the LF world model, late and early
+/// fusion.
 #[test]
 fn step_loss_equals_the_batch_loss_of_the_same_window() {
     let _rng = super::rng_lock();
-    for variant in [Variant::IdSp, Variant::LfSp] {
+    for (variant, fusion) in [Variant::IdSp, Variant::LfSp].into_iter().flat_map(|v| [(v, Fusion::Late), (v, Fusion::Early)]) {
         tch::manual_seed(3);
-        let config = smoke(variant);
+        let mut config = smoke(variant);
+        config.model.id_fusion = fusion;
         let models = Models::new(&config, Device::Cpu);
         let batch = random_batch(&config, 1);
         let codes: Vec<_> = (0..3).map(|i| models.encode(&batch.frames.select(1, i))).collect();
@@ -104,7 +107,7 @@ fn step_loss_equals_the_batch_loss_of_the_same_window() {
             Variant::LfSp => losses.lf.expect("LF-SP has L_LF").double_value(&[0]),
             _ => losses.id.double_value(&[0]),
         };
-        assert!((step as f64 - expected).abs() < 1e-5, "{variant}: step loss {step}, batch loss {expected}");
+        assert!((step as f64 - expected).abs() < 1e-5, "{variant} {fusion:?}: step loss {step}, batch loss {expected}");
         assert!(step > 0.0);
     }
 }
@@ -117,7 +120,7 @@ fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
     for (h, w, pools, top) in [(32, 32, None, 8), (64, 64, None, 8), (128, 170, None, 8 * 2 * 3), (64, 64, Some(4), 8 * 4 * 4)] {
         let vs = tch::nn::VarStore::new(Device::Cpu);
         let channels = [2, 2, 2, 2, 4, 4, 4, 4, 8, 8, 8, 8];
-        let encoder = crate::model::Encoder::new(vs.root(), &channels, 5, h, w, pools);
+        let encoder = crate::model::Encoder::new(vs.root(), &channels, 5, h, w, EncoderOptions { max_pools: pools, ..Default::default() });
         assert_eq!(encoder.top_dim(), top, "{h}×{w}");
         let frames = Tensor::randint(256, [2, h, w, 3], (Kind::Uint8, Device::Cpu));
         let layers = encoder.forward_all(&frames);
@@ -128,4 +131,27 @@ fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
         assert_eq!(max_abs_diff(&t, &layers[11].flatten(1, -1)), 0.0);
         assert_eq!(max_abs_diff(&z, &layers[12]), 0.0);
     }
+}
+
+/// Early fusion compares frames: the ID logits change when the window's frames are reordered,
+/// and a single frame enters as a still window (the same as passing it three times).
+#[test]
+fn early_fusion_sees_the_window_and_single_frames_as_still_windows() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(5);
+    let mut config = smoke(Variant::IdSp);
+    config.model.id_fusion = Fusion::Early;
+    let models = Models::new(&config, Device::Cpu);
+    let batch = random_batch(&config, 2);
+    let a_prev = batch.masked_actions.select(1, 0);
+    let (forward, _) = tch::no_grad(|| models.wm.id_forward(&batch.frames, &a_prev, false));
+    let reversed = batch.frames.flip([1]);
+    let (backward, _) = tch::no_grad(|| models.wm.id_forward(&reversed, &a_prev, false));
+    assert!(max_abs_diff(&forward, &backward) > 1e-6, "frame order must matter");
+    let frame = batch.frames.select(1, 0); // [B,H,W,3]
+    let still = frame.unsqueeze(1).repeat([1, 3, 1, 1, 1]); // [B,3,H,W,3]
+    let (single, _) = tch::no_grad(|| models.wm.encoder.forward(&frame));
+    let (stacked, _) = tch::no_grad(|| models.wm.encoder.forward(&still));
+    assert!(single.equal(&stacked));
+    assert!(models.encode(&frame).wm.is_none(), "early fusion has no per-frame ID latent");
 }

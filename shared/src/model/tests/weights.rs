@@ -3,7 +3,7 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke, snapshot};
-use crate::config::Variant;
+use crate::config::{Fusion, Variant};
 use crate::model::{Models, Trainer};
 use crate::weights::{self, WeightsError};
 
@@ -17,12 +17,14 @@ fn weights_round_trip_gives_identical_outputs() {
     let mut copy = Models::new(&config, Device::Cpu);
     let frames = random_batch(&config, 2).frames.select(0, 0); // [3,H,W,3]
     let (a, b) = (source.encode(&frames), copy.encode(&frames));
-    assert!(max_abs_diff(&a.wm, &b.wm) > 0.0, "differently seeded models differ");
+    // The smoke profile fuses early, so the WM's per-frame output is the LF latent (wm_top).
+    let top = |e: &crate::model::Encoding| e.wm_top.as_ref().expect("LF-SP carries wm_top").shallow_clone();
+    assert!(max_abs_diff(&top(&a), &top(&b)) > 0.0, "differently seeded models differ");
 
     let bytes = source.weights_to_bytes();
     copy.load_weights(&bytes).expect("same variant and shapes load");
     let b = copy.encode(&frames);
-    assert!(a.wm.equal(&b.wm) && a.sm.equal(&b.sm) && a.wm_top.unwrap().equal(&b.wm_top.unwrap()));
+    assert!(a.sm.equal(&b.sm) && top(&a).equal(&top(&b)));
 
     // The file is plain safetensors: names sorted, the header names variant and profile.
     let file = weights::from_bytes(&bytes).unwrap();
@@ -80,6 +82,13 @@ fn weights_of_another_variant_or_shape_are_refused_by_name() {
 /// give the same WM encoder output and the same learner losses.
 #[test]
 fn exported_weights_match_pytorch() {
+    // Both fusions: the paper's per-frame ID encoder and ours over stacked windows.
+    for fusion in [Fusion::Late, Fusion::Early] {
+        exported_weights_match_pytorch_with(fusion);
+    }
+}
+
+fn exported_weights_match_pytorch_with(fusion: Fusion) {
     let _rng = super::rng_lock();
     let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let python = root.join(".venv/bin/python");
@@ -88,7 +97,8 @@ fn exported_weights_match_pytorch() {
         return;
     }
     tch::manual_seed(3);
-    let config = smoke(Variant::LfSp);
+    let mut config = smoke(Variant::LfSp);
+    config.model.id_fusion = fusion;
     let mut trainer = Trainer::new(&config, Device::Cpu);
     let models = &trainer.models;
     let frames = random_batch(&config, 2).frames.select(1, 0); // [2,H,W,3]
@@ -137,7 +147,7 @@ fn exported_weights_match_pytorch() {
         .output()
         .expect("python runs");
     let report = format!("{}{}", String::from_utf8_lossy(&status.stdout), String::from_utf8_lossy(&status.stderr));
-    assert!(status.status.success(), "PyTorch disagrees:\n{report}");
+    assert!(status.status.success(), "PyTorch disagrees ({fusion:?} fusion):\n{report}");
     assert!(report.contains("max |diff|") && report.contains("L_lf") && report.contains("after 2 updates"), "{report}");
     println!("{report}");
 }

@@ -1,0 +1,385 @@
+//! Transport benchmark (issue 8): how long a history slice (cpu and paper profiles) and the weight
+//! blob take from existing in the sender's memory to a readable view in the receiver's, through
+//!   - iceoryx2, as the product uses it: loan a sample, fill it (`encode_into`), send; receive,
+//!     check the header, read the payload in place;
+//!   - a copying baseline: the same bytes serialised with bincode, through a Unix-domain socket,
+//!     read and deserialised into owned vectors;
+//!   - the physical floor: one `memcpy` of the payload into a preallocated buffer.
+//! Latency is measured one message in flight (the receiver acknowledges through an atomic before
+//! the next is sent); throughput with `max_in_flight` messages in flight. Both ends run in one
+//! process on two threads, so one clock stamps both. Then the time from a weight broadcast to 16
+//! subscribed actors (threads, each with its own models, polling every 100 µs) having loaded it.
+//!
+//! cargo run --release -p playroom-shared --example bench_transport -- [--json FILE]
+
+use std::io::{Read, Write};
+use std::os::unix::net::UnixStream;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Barrier};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use serde_json::{json, Map, Value};
+use shared::model::Models;
+use shared::wire::{HistorySlice, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION, SLICE_FRAMES};
+use shared::transport::Transport;
+use shared::{Config, GroundTruth};
+
+#[derive(Parser)]
+struct Args {
+    /// Profiles whose slices are measured (repeatable).
+    #[arg(long, default_values = ["configs/cpu.toml", "configs/paper.toml"])]
+    config: Vec<PathBuf>,
+    /// Messages timed per measurement (after 50 warm-up messages).
+    #[arg(long, default_value_t = 2000)]
+    messages: usize,
+    /// Subscribed actors for the weight-broadcast measurement.
+    #[arg(long, default_value_t = 16)]
+    subscribers: usize,
+    /// Also write the figures as one flat JSON object.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// The owned form the copying baseline sends: every section of a slice, bincode-encoded.
+#[derive(bincode::Encode, bincode::Decode)]
+struct OwnedSlice {
+    header: Vec<u8>,
+    actions: Vec<f32>,
+    masked_actions: Vec<f32>,
+    losses: Vec<f32>,
+    truth: Vec<u8>,
+    frames: Vec<u8>,
+}
+
+impl OwnedSlice {
+    fn from(slice: &HistorySlice) -> OwnedSlice {
+        OwnedSlice {
+            header: bytemuck_bytes(&slice.header).to_vec(),
+            actions: slice.actions.clone(),
+            masked_actions: slice.masked_actions.clone(),
+            losses: slice.losses.clone(),
+            truth: bytemuck::cast_slice(&slice.truth).to_vec(),
+            frames: slice.frames.clone(),
+        }
+    }
+}
+
+fn bytemuck_bytes(header: &SliceHeader) -> &[u8] {
+    // SAFETY: SliceHeader is repr(C), Copy, and fully initialised (explicit padding fields).
+    unsafe { std::slice::from_raw_parts((header as *const SliceHeader).cast::<u8>(), size_of::<SliceHeader>()) }
+}
+
+/// A slice with random content for `config`'s layout.
+fn sample_slice(config: &Config) -> HistorySlice {
+    let layout = SliceLayout::new(config);
+    let a = 2 * layout.action_dim;
+    HistorySlice {
+        header: layout.header(),
+        actions: (0..a).map(|i| (i as f32 * 0.37).sin()).collect(),
+        masked_actions: (0..a).map(|i| (i as f32 * 0.11).cos()).collect(),
+        losses: vec![0.25; layout.horizon],
+        truth: [GroundTruth::default(); SLICE_FRAMES],
+        frames: (0..layout.frames_len()).map(|i| (i * 7 % 251) as u8).collect(),
+    }
+}
+
+/// p50, p99 (µs) and messages per second.
+#[derive(Debug, Clone, Copy)]
+struct Figures {
+    p50_us: f64,
+    p99_us: f64,
+    per_s: f64,
+}
+
+fn percentiles(mut us: Vec<f64>) -> (f64, f64) {
+    us.sort_by(f64::total_cmp);
+    (us[us.len() / 2], us[(us.len() * 99 / 100).min(us.len() - 1)])
+}
+
+/// Run `send(i)` on this thread and the receiver that `make_receive` builds on another (ports of
+/// iceoryx2 stay on the thread that made them), `n` messages after a warm-up: once with one
+/// message in flight (latency), once with `window` in flight (throughput).
+fn measure<R: FnMut(u64)>(n: usize, window: u64, mut send: impl FnMut(u64), make_receive: impl FnOnce() -> R + Send) -> Figures {
+    let warm = 50u64;
+    let total = warm + 2 * n as u64;
+    let received = AtomicU64::new(0);
+    let ready = Barrier::new(2);
+    let stamps: Vec<AtomicU64> = (0..total).map(|_| AtomicU64::new(0)).collect();
+    let origin = Instant::now();
+    let mut latencies = Vec::with_capacity(n);
+    let mut elapsed = Duration::ZERO;
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            let mut receive = make_receive();
+            ready.wait();
+            for i in 0..total {
+                receive(i);
+                stamps[i as usize].store(origin.elapsed().as_nanos() as u64, Ordering::Release);
+                received.store(i + 1, Ordering::Release);
+            }
+        });
+        ready.wait();
+        let wait_until = |k: u64| {
+            while received.load(Ordering::Acquire) < k {
+                std::hint::spin_loop();
+            }
+        };
+        for i in 0..warm + n as u64 {
+            let start = origin.elapsed().as_nanos() as u64;
+            send(i);
+            wait_until(i + 1);
+            if i >= warm {
+                latencies.push((stamps[i as usize].load(Ordering::Acquire) - start) as f64 / 1e3);
+            }
+        }
+        let t = Instant::now();
+        for i in warm + n as u64..total {
+            wait_until((i + 1).saturating_sub(window));
+            send(i);
+        }
+        wait_until(total);
+        elapsed = t.elapsed();
+    });
+    let (p50_us, p99_us) = percentiles(latencies);
+    Figures { p50_us, p99_us, per_s: n as f64 / elapsed.as_secs_f64() }
+}
+
+fn bench_config(name: &str, prefix: &str, window: u64) -> anyhow::Result<Config> {
+    let mut config = Config::load(std::path::Path::new(name), &[])?;
+    config.transport.service_prefix = format!("{prefix}-{}", std::process::id());
+    config.transport.max_in_flight = window as usize;
+    Ok(config)
+}
+
+fn iceoryx_slices(config: &Config, n: usize) -> anyhow::Result<Figures> {
+    let layout = SliceLayout::new(config);
+    let slice = sample_slice(config);
+    let actor = Transport::open(config, "actor-0")?;
+    let publisher = actor.history_publisher()?;
+    let send = |_| {
+        let mut sample = publisher.loan_slice(layout.payload_len()).expect("loan");
+        *sample.user_header_mut() = slice.header;
+        slice.encode_into(&layout, sample.payload_mut());
+        sample.send().expect("send");
+    };
+    let make_receive = || {
+        let learner = Transport::open(config, "learner").expect("learner node");
+        let subscriber = learner.history_subscriber().expect("subscriber");
+        move |_| loop {
+            if let Some(sample) = subscriber.receive().expect("receive") {
+                assert_eq!(sample.user_header().format_version, FORMAT_VERSION);
+                std::hint::black_box(sample.payload()[layout.payload_len() - 1]);
+                let _ = &learner;
+                break;
+            }
+            std::hint::spin_loop();
+        }
+    };
+    Ok(measure(n, config.transport.max_in_flight as u64, send, make_receive))
+}
+
+fn socket_slices(config: &Config, n: usize) -> anyhow::Result<Figures> {
+    let slice = sample_slice(config);
+    let (mut tx, mut rx) = UnixStream::pair().context("socketpair")?;
+    let bincode_config = bincode::config::standard();
+    let send = move |_| {
+        let bytes = bincode::encode_to_vec(OwnedSlice::from(&slice), bincode_config).expect("encode");
+        tx.write_all(&(bytes.len() as u64).to_le_bytes()).expect("write");
+        tx.write_all(&bytes).expect("write");
+    };
+    let make_receive = move || {
+        let mut buffer = Vec::new();
+        move |_| {
+            let mut len = [0u8; 8];
+            rx.read_exact(&mut len).expect("read");
+            buffer.resize(u64::from_le_bytes(len) as usize, 0);
+            rx.read_exact(&mut buffer).expect("read");
+            let (owned, _): (OwnedSlice, usize) = bincode::decode_from_slice(&buffer, bincode_config).expect("decode");
+            std::hint::black_box(owned.frames[owned.frames.len() - 1]);
+        }
+    };
+    Ok(measure(n, config.transport.max_in_flight as u64, send, make_receive))
+}
+
+/// One memcpy of `len` bytes: p50/p99 over `n` copies, and copies per second.
+fn memcpy(len: usize, n: usize) -> Figures {
+    let source: Vec<u8> = (0..len).map(|i| i as u8).collect();
+    let mut target = vec![0u8; len];
+    let mut us = Vec::with_capacity(n);
+    let t = Instant::now();
+    for _ in 0..n {
+        let start = Instant::now();
+        target.copy_from_slice(std::hint::black_box(&source));
+        std::hint::black_box(&target);
+        us.push(start.elapsed().as_secs_f64() * 1e6);
+    }
+    let per_s = n as f64 / t.elapsed().as_secs_f64();
+    let (p50_us, p99_us) = percentiles(us);
+    Figures { p50_us, p99_us, per_s }
+}
+
+fn iceoryx_weights(config: &Config, blob: &[u8], n: usize) -> anyhow::Result<Figures> {
+    let learner = Transport::open(config, "learner")?;
+    let publisher = learner.weights_publisher(blob.len())?;
+    let send = |i| {
+        let mut sample = publisher.loan_slice(blob.len()).expect("loan");
+        *sample.user_header_mut() = WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version: i };
+        sample.payload_mut().copy_from_slice(blob);
+        sample.send().expect("send");
+    };
+    let make_receive = || {
+        let actor = Transport::open(config, "actor-0").expect("actor node");
+        let subscriber = actor.weights_subscriber().expect("subscriber");
+        move |i| loop {
+            if let Some(sample) = subscriber.receive().expect("receive") {
+                if sample.user_header().policy_version == i {
+                    std::hint::black_box(sample.payload()[blob.len() - 1]);
+                    let _ = &actor;
+                    break;
+                }
+            }
+            std::hint::spin_loop();
+        }
+    };
+    Ok(measure(n, 1, send, make_receive))
+}
+
+fn socket_weights(blob: &[u8], n: usize) -> anyhow::Result<Figures> {
+    let (mut tx, mut rx) = UnixStream::pair().context("socketpair")?;
+    let bincode_config = bincode::config::standard();
+    let send = move |_| {
+        let bytes = bincode::encode_to_vec(blob, bincode_config).expect("encode");
+        tx.write_all(&(bytes.len() as u64).to_le_bytes()).expect("write");
+        tx.write_all(&bytes).expect("write");
+    };
+    let make_receive = move || {
+        let mut buffer = Vec::new();
+        move |_| {
+            let mut len = [0u8; 8];
+            rx.read_exact(&mut len).expect("read");
+            buffer.resize(u64::from_le_bytes(len) as usize, 0);
+            rx.read_exact(&mut buffer).expect("read");
+            let (owned, _): (Vec<u8>, usize) = bincode::decode_from_slice(&buffer, bincode_config).expect("decode");
+            std::hint::black_box(owned[owned.len() - 1]);
+        }
+    };
+    Ok(measure(n, 1, send, make_receive))
+}
+
+/// Milliseconds from the start of a weight broadcast to the last of `k` actors having loaded it,
+/// median over `rounds` broadcasts.
+fn broadcast_to_actors(config: &Config, k: usize, rounds: u64) -> anyhow::Result<f64> {
+    shared::model::init_torch(1);
+    let blob = Models::new(config, tch::Device::Cpu).weights_to_bytes();
+    let learner = Transport::open(config, "learner")?;
+    let publisher = learner.weights_publisher(blob.len())?;
+    let loaded: Arc<Vec<AtomicU64>> = Arc::new((0..k).map(|_| AtomicU64::new(0)).collect());
+    let ready = Arc::new(Barrier::new(k + 1));
+    let origin = Instant::now();
+    let mut ms = Vec::new();
+    std::thread::scope(|s| -> anyhow::Result<()> {
+        for a in 0..k {
+            let (loaded, ready, config) = (loaded.clone(), ready.clone(), config.clone());
+            s.spawn(move || {
+                let transport = Transport::open(&config, &format!("actor-{a}")).expect("actor node");
+                let subscriber = transport.weights_subscriber().expect("subscriber");
+                let mut models = Models::new(&config, tch::Device::Cpu);
+                ready.wait();
+                let mut have = 0;
+                while have < rounds {
+                    let mut newest = None;
+                    while let Some(sample) = subscriber.receive().expect("receive") {
+                        newest = Some(sample);
+                    }
+                    match newest {
+                        Some(sample) if sample.user_header().policy_version > have => {
+                            models.load_weights(sample.payload()).expect("load");
+                            have = sample.user_header().policy_version;
+                            loaded[a].store(origin.elapsed().as_nanos() as u64, Ordering::Release);
+                        }
+                        _ => std::thread::sleep(Duration::from_micros(100)),
+                    }
+                }
+            });
+        }
+        ready.wait();
+        for round in 1..=rounds {
+            let start = origin.elapsed().as_nanos() as u64;
+            let mut sample = publisher.loan_slice(blob.len())?;
+            *sample.user_header_mut() = WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version: round };
+            sample.payload_mut().copy_from_slice(&blob);
+            sample.send()?;
+            while loaded.iter().any(|t| t.load(Ordering::Acquire) <= start) {
+                std::thread::sleep(Duration::from_micros(50));
+            }
+            let last = loaded.iter().map(|t| t.load(Ordering::Acquire)).max().unwrap();
+            ms.push((last - start) as f64 / 1e6);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
+    })?;
+    Ok(percentiles(ms).0)
+}
+
+fn row(out: &mut Map<String, Value>, what: &str, key: &str, f: Figures, bytes: usize) {
+    println!(
+        "{what:<44} {:>9.1} {:>9.1} {:>10.0} {:>9.2}",
+        f.p50_us,
+        f.p99_us,
+        f.per_s,
+        f.per_s * bytes as f64 / 1e9
+    );
+    out.insert(format!("{key}_p50_us"), json!(f.p50_us));
+    out.insert(format!("{key}_p99_us"), json!(f.p99_us));
+    out.insert(format!("{key}_per_s"), json!(f.per_s));
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let mut out = Map::new();
+    println!("{:<44} {:>9} {:>9} {:>10} {:>9}", "", "p50 µs", "p99 µs", "msg/s", "GB/s");
+    for path in &args.config {
+        let config = bench_config(&path.to_string_lossy(), "bench-transport", 2)?;
+        let profile = config.profile.clone();
+        let bytes = SliceLayout::new(&config).payload_len();
+        println!("-- history slice, {profile} profile: {bytes} bytes");
+        let ipc = iceoryx_slices(&config, args.messages)?;
+        let socket = socket_slices(&config, args.messages)?;
+        let copy = memcpy(bytes, args.messages);
+        row(&mut out, "iceoryx2 (loan, fill, send, receive, view)", &format!("ipc_slice_{profile}"), ipc, bytes);
+        row(&mut out, "Unix socket + bincode (copying baseline)", &format!("socket_slice_{profile}"), socket, bytes);
+        row(&mut out, "one memcpy (floor)", &format!("memcpy_slice_{profile}"), copy, bytes);
+        let (speedup, vs_memcpy) = (socket.p50_us / ipc.p50_us, ipc.p50_us / copy.p50_us);
+        println!("   iceoryx2 vs socket: {speedup:.1}x faster (p50); vs one memcpy: {vs_memcpy:.2}x the time");
+        out.insert(format!("slice_bytes_{profile}"), json!(bytes));
+        out.insert(format!("ipc_speedup_slice_{profile}"), json!(speedup));
+        out.insert(format!("ipc_vs_memcpy_slice_{profile}"), json!(vs_memcpy));
+
+        shared::model::init_torch(1);
+        let blob = Models::new(&config, tch::Device::Cpu).weights_to_bytes();
+        println!("-- weight blob, {profile} profile: {} bytes", blob.len());
+        let n = (args.messages / 4).max(100);
+        let ipc = iceoryx_weights(&config, &blob, n)?;
+        let socket = socket_weights(&blob, n)?;
+        let copy = memcpy(blob.len(), n);
+        row(&mut out, "iceoryx2", &format!("ipc_weights_{profile}"), ipc, blob.len());
+        row(&mut out, "Unix socket + bincode", &format!("socket_weights_{profile}"), socket, blob.len());
+        row(&mut out, "one memcpy", &format!("memcpy_weights_{profile}"), copy, blob.len());
+        out.insert(format!("weights_bytes_{profile}"), json!(blob.len()));
+        out.insert(format!("ipc_speedup_weights_{profile}"), json!(socket.p50_us / ipc.p50_us));
+        out.insert(format!("ipc_vs_memcpy_weights_{profile}"), json!(ipc.p50_us / copy.p50_us));
+
+        let mut wide = bench_config(&path.to_string_lossy(), "bench-broadcast", 2)?;
+        wide.transport.max_actors = wide.transport.max_actors.max(args.subscribers);
+        let ms = broadcast_to_actors(&wide, args.subscribers, 10)?;
+        println!("weights broadcast -> {} actors loaded (median of 10): {ms:.2} ms", args.subscribers);
+        out.insert(format!("broadcast_{}_loaded_ms_{profile}", args.subscribers), json!(ms));
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&Value::Object(out))?).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
