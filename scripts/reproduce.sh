@@ -3,7 +3,7 @@
 #   1. generate the validation and transfer datasets (once per profile and seed);
 #   2. train each variant for M minutes with 16 actors (`learner launch`), keeping every checkpoint;
 #   3. evaluate every checkpoint on the ID validation sets, probe the final encoders on the transfer
-#      sets, draw the figures;
+#      sets, draw the figures and the self-prediction maps of a rollout of each trained agent;
 #   4. write results/<profile>/report.md and report.json.
 # Runs resume from their checkpoints when rerun, so an interrupted reproduction can carry on.
 #
@@ -90,6 +90,11 @@ for v in $VARIANTS; do
   "$BIN/learner" validate --run-dir "$dir"
   echo "==> probing the encoders of $v"
   "$BIN/learner" probe --run-dir "$dir"
+  echo "==> self-prediction maps of $v (a 32-step rollout of the trained agent)"
+  "$BIN/learner" export --run-dir "$dir"
+  rm -rf "$OUT/figures/selfpred-$v"
+  "$BIN/actor" selfpred --config "$dir/config.toml" --weights "$dir/weights.safetensors" --steps 33 \
+    --out "$OUT/figures/selfpred-$v"
 done
 
 echo "==> figures"

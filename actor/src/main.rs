@@ -20,8 +20,10 @@ enum Command {
     Snapshot(actor::tools::snapshot::SnapshotArgs),
     /// Render the 16 shapes, each in front of the camera, into one contact sheet (4x4, id order).
     Shapes(actor::tools::shapes::ShapesArgs),
-    /// Time one playroom single-threaded: physics only, render only, both.
+    /// Time one playroom single-threaded (physics, render, both) and the full actor step by stage.
     Bench(actor::tools::bench::BenchArgs),
+    /// Self-prediction maps for a rollout of a trained agent, as PNGs (SPEC §7, paper Figure 5).
+    Selfpred(actor::tools::selfpred::SelfPredArgs),
     /// Generate the evaluation datasets (ID validation, transfer) with a random policy (SPEC §7).
     Dataset(actor::dataset::DatasetArgs),
 }
@@ -34,6 +36,7 @@ fn main() -> ExitCode {
         Command::Snapshot(args) => actor::tools::snapshot::snapshot(&args),
         Command::Shapes(args) => actor::tools::shapes::shapes(&args),
         Command::Bench(args) => actor::tools::bench::bench(&args),
+        Command::Selfpred(args) => actor::tools::selfpred::selfpred(&args),
         Command::Dataset(args) => actor::dataset::dataset(&args),
     };
     shared::exit_code(result)

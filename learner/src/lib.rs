@@ -4,6 +4,7 @@
 pub mod batcher;
 pub mod calibrate;
 pub mod checkpoint;
+pub mod export;
 pub mod launch;
 pub mod learner;
 pub mod metrics;
@@ -30,7 +31,7 @@ pub struct RunArgs {
     pub resume: bool,
 }
 
-/// The options of the commands that evaluate a trained run (`learner validate`, `learner probe`).
+/// The options of the commands that read a trained run (`learner validate`, `probe`, `export`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct EvalArgs {
     /// Run directory: its config.toml and checkpoints are read, results are written beside them.

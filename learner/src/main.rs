@@ -28,6 +28,8 @@ enum Command {
     Validate(learner::validation::ValidateArgs),
     /// Write Table 1 (ours beside the paper's) as report.md and report.json from run directories.
     Report(learner::report::ReportArgs),
+    /// Write a checkpoint's weights as plain safetensors (for `actor selfpred` and PyTorch).
+    Export(learner::export::ExportArgs),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +40,7 @@ fn main() -> ExitCode {
         Command::Launch(args) => learner::launch::launch(&args),
         Command::Probe(args) => learner::probe::probe(&args).map(|_| ()),
         Command::Plot(args) => learner::plot::plot(&args).map(|_| ()),
+        Command::Export(args) => learner::export::export(&args).map(|_| ()),
         Command::Calibrate(args) => learner::calibrate::calibrate(&args).map(|_| ()),
         Command::Validate(args) => learner::validation::validate(&args).map(|_| ()),
         Command::Report(args) => learner::report::report(&args),

@@ -1,0 +1,73 @@
+//! `learner export`: one checkpoint of a run (the newest valid one by default) as plain safetensors
+//! weights — what `actor selfpred --weights` loads, and what PyTorch opens as it is
+//! (scripts/playroom_torch.py). Written to a temporary name and renamed, like checkpoints.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use shared::model::Trainer;
+
+use crate::checkpoint;
+use crate::EvalArgs;
+
+/// Options of `learner export`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExportArgs {
+    #[command(flatten)]
+    pub run: EvalArgs,
+    /// Output file (default: DIR/weights.safetensors).
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+}
+
+/// Entry point of `learner export`; returns the file written.
+pub fn export(args: &ExportArgs) -> Result<PathBuf> {
+    let config = args.run.load_config()?;
+    shared::model::init_torch(1);
+    let mut trainer = Trainer::new(&config, tch::Device::Cpu);
+    let (path, counters, state) = match &args.run.checkpoint {
+        Some(path) => {
+            let (c, s) = checkpoint::load(path)?;
+            (path.clone(), c, s)
+        }
+        None => checkpoint::newest(&args.run.run_dir.join("checkpoints"))
+            .with_context(|| format!("no valid checkpoint in {}/checkpoints", args.run.run_dir.display()))?,
+    };
+    trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
+    let out = args.out.clone().unwrap_or_else(|| args.run.run_dir.join("weights.safetensors"));
+    let tmp = out.with_extension("safetensors.tmp");
+    std::fs::write(&tmp, trainer.models.weights_to_bytes()).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &out).with_context(|| format!("renaming {} to {}", tmp.display(), out.display()))?;
+    println!("{}: weights of update {} ({}) -> {}", config.model.variant, counters.policy_version, path.display(), out.display());
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::model::Models;
+
+    #[test]
+    fn export_writes_the_checkpoints_weights_and_refuses_an_empty_run() {
+        let run = tempfile::tempdir().unwrap();
+        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
+        let config = shared::Config::load(path, &[]).unwrap();
+        config.write_resolved(run.path()).unwrap();
+        let args = ExportArgs {
+            run: EvalArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] },
+            out: None,
+        };
+        assert!(export(&args).is_err(), "no checkpoint yet");
+
+        tch::manual_seed(11);
+        let trainer = Trainer::new(&config, tch::Device::Cpu);
+        let counters = checkpoint::Counters { policy_version: 7, ..Default::default() };
+        checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
+        let out = export(&args).unwrap();
+        let mut loaded = Models::new(&config, tch::Device::Cpu);
+        loaded.load_weights(&std::fs::read(&out).unwrap()).unwrap();
+        for ((name, a), (_, b)) in trainer.models.named_variables().iter().zip(loaded.named_variables()) {
+            assert!(a.equal(&b), "{name} differs after export");
+        }
+    }
+}
