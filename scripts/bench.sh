@@ -1,0 +1,102 @@
+#!/usr/bin/env bash
+# Benchmarks side by side (issue 8), each figure with its baseline measured in the same run:
+#   1. the playroom and the full actor step, stage by stage (cpu and paper profiles, one thread);
+#   2. transport: iceoryx2 against a Unix socket with bincode and one memcpy; weights to 16 actors;
+#   3. the learner update against PyTorch on the same network, inputs and thread count;
+#   4. scaling: 1, 2, 4, 8, 16 actors with the learner (`learner launch`), and memory at 16.
+# Writes bench/report.md (a table) and bench/report.json (one flat object of numbers).
+# Benchmarks print and compare; no test asserts a time. The machine should be otherwise idle.
+#
+# Usage: scripts/bench.sh [--quick] [--scale-seconds S] [--only actor,transport,models,scaling]
+#   --quick            fewer repetitions and 30 s scaling runs (a smoke run of the script itself)
+#   --scale-seconds S  length of each scaling run (default 75; the first 25 s are warm-up)
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+SCALE_S=75
+QUICK=0
+ONLY="actor,transport,models,scaling"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --quick) QUICK=1; SCALE_S=30; shift ;;
+    --scale-seconds) SCALE_S="$2"; shift 2 ;;
+    --only) ONLY="$2"; shift 2 ;;
+    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "bench.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
+  esac
+done
+[[ "$SCALE_S" =~ ^[0-9]+$ ]] && [ "$SCALE_S" -ge 20 ] || { echo "bench.sh: --scale-seconds must be a whole number >= 20" >&2; exit 2; }
+want() { [[ ",$ONLY," == *",$1,"* ]]; }
+
+scripts/setup.sh --quiet
+source scripts/env.sh
+echo "==> building the benchmarks (release)"
+cargo build --release --workspace --bins --quiet
+cargo build --release -p playroom-shared --examples --quiet
+BIN=target/release
+OUT=bench
+mkdir -p "$OUT/raw"
+STEPS=2000; ACTOR_STEPS=300; MESSAGES=2000; UPDATES=5
+if [ "$QUICK" = 1 ]; then STEPS=300; ACTOR_STEPS=60; MESSAGES=300; UPDATES=2; fi
+
+if want actor; then
+  for profile in cpu paper; do
+    echo "==> actor: playroom and full step, $profile profile"
+    "$BIN/actor" bench --config "configs/$profile.toml" --steps "$STEPS" --actor-steps "$ACTOR_STEPS" \
+      --json "$OUT/raw/actor_$profile.json" | tee "$OUT/raw/actor_$profile.txt"
+  done
+fi
+
+if want transport; then
+  echo "==> transport: iceoryx2 vs Unix socket + bincode vs memcpy"
+  "$BIN/examples/bench_transport" --messages "$MESSAGES" --json "$OUT/raw/transport.json" | tee "$OUT/raw/transport.txt"
+fi
+
+if want models; then
+  echo "==> learner update vs PyTorch (and policy decisions), one thread"
+  "$BIN/examples/bench_models" --updates "$UPDATES" --json "$OUT/raw/models.json" | tee "$OUT/raw/models.txt"
+fi
+
+# RSS and private (Pss-based) memory of every process of one role, in MB, as JSON numbers.
+memory_of() {
+  local pattern="$1" rss=0 pss=0 n=0 pid
+  for pid in $(pgrep -f "$pattern" || true); do
+    [ -r "/proc/$pid/status" ] || continue
+    rss=$((rss + $(awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || echo 0)))
+    pss=$((pss + $(awk '/^Pss:/ {print $2}' "/proc/$pid/smaps_rollup" 2>/dev/null || echo 0)))
+    n=$((n + 1))
+  done
+  echo "$n $rss $pss"
+}
+
+if want scaling; then
+  for n in 1 2 4 8 16; do
+    dir="$OUT/runs/actors-$n"
+    rm -rf "$dir"; mkdir -p "$dir"
+    prefix="bench-scale-$n-$$"
+    shm_before=$(du -sk /dev/shm | awk '{print $1}')
+    echo "==> scaling: $n actor(s) and the learner for $SCALE_S s"
+    timeout -s INT "${SCALE_S}s" "$BIN/learner" launch --config configs/cpu.toml --run-dir "$dir" \
+      --set "training.actors=$n" --set "transport.service_prefix=\"$prefix\"" \
+      --set training.checkpoint_every=1000000 --set evaluation.validate_every=1000000 \
+      > "$dir.log" 2>&1 &
+    launcher=$!
+    if [ "$n" = 16 ]; then
+      sleep $((SCALE_S * 2 / 3))
+      read -r na actor_rss actor_pss < <(memory_of "/actor run --config .*actors-16/")
+      read -r nl learner_rss learner_pss < <(memory_of "/learner run --config .*actors-16/")
+      # iceoryx2 keeps its shared memory as (hash-named) files under /dev/shm: count the growth.
+      shm_kb=$(( $(du -sk /dev/shm | awk '{print $1}') - shm_before ))
+      cat > "$OUT/raw/memory.json" <<EOF
+{"actors_seen": $na, "actor_rss_kb_total": $actor_rss, "actor_pss_kb_total": $actor_pss,
+ "learners_seen": $nl, "learner_rss_kb": $learner_rss, "learner_pss_kb": $learner_pss, "dev_shm_kb": $shm_kb}
+EOF
+    fi
+    wait "$launcher" || true
+  done
+fi
+
+echo "==> report"
+python3 scripts/bench_report.py --dir "$OUT" --warm-up 25
+echo "==> wrote $OUT/report.md and $OUT/report.json"

@@ -1,0 +1,156 @@
+"""Merge the pieces scripts/bench.sh wrote under bench/raw and bench/runs into bench/report.json
+(one flat object of numbers) and bench/report.md (a table with the targets of issue 8).
+Standard library only: it runs on a fresh machine before anything else is installed."""
+import argparse, csv, glob, json, os, platform, re, subprocess, time
+
+TARGETS = [
+    # key, label, comparison, bound, unit
+    ("env_steps_per_s_cpu", "physics + render + readback, 64x64, one core", ">=", 1000, "steps/s"),
+    ("actor_steps_per_s_cpu", "full actor step, cpu (K=1000, T=5), one core", ">=", 150, "steps/s"),
+    ("actor_overhead_share_cpu", "non-network overhead of the actor step", "<", 0.20, "share"),
+    ("ipc_vs_memcpy_slice_paper", "iceoryx2 slice delivery / one memcpy (paper slice)", "<=", 1.5, "x"),
+    ("ipc_speedup_slice_paper", "iceoryx2 vs socket + bincode (paper slice)", ">=", 5.0, "x faster"),
+    ("learner_ratio_vs_pytorch_cpu", "learner update, ours / PyTorch (cpu)", "<=", 1.0, "ratio"),
+    ("learner_ratio_vs_pytorch_paper", "learner update, ours / PyTorch (paper)", "<=", 1.0, "ratio"),
+    ("learner_idle_share_16", "learner idle for want of data, 16 actors", "<=", 0.10, "share"),
+    ("policy_lag_p99_16", "policy lag p99, 16 actors", "<=", 2, "versions"),
+]
+
+
+REQUIRED = [
+    "env_steps_per_s_cpu", "actor_steps_per_s_cpu", "actor_overhead_share_cpu", "ipc_speedup_slice_paper",
+    "ipc_vs_memcpy_slice_paper", "ipc_p50_us_slice_paper", "learner_ratio_vs_pytorch_cpu",
+    "learner_ratio_vs_pytorch_paper", "learner_idle_share_16", "policy_lag_p99_16", "scaling_efficiency_16",
+    "actor_rss_mb", "learner_rss_mb",
+]
+
+
+def load_json(path):
+    with open(path) as f:
+        return json.load(f)
+
+
+def run_figures(path, warm_up):
+    """Rates over the rows after `warm_up` seconds of one `learner launch` run's metrics.csv."""
+    with open(path) as f:
+        rows = [r for r in csv.DictReader(f)]
+    rows = [r for r in rows if float(r["wall_s"]) >= warm_up] or rows
+    if len(rows) < 2:
+        return None
+    first, last = rows[0], rows[-1]
+    dt = float(last["wall_s"]) - float(first["wall_s"])
+    lags = sorted(float(r["policy_lag_max"]) for r in rows)
+    return {
+        "env_steps_per_s": (float(last["env_steps"]) - float(first["env_steps"])) / dt,
+        "updates_per_s": (float(last["update"]) - float(first["update"])) / dt,
+        "idle_share": sum(float(r["idle_share"]) for r in rows) / len(rows),
+        "policy_lag_p99": lags[min(len(lags) - 1, int(0.99 * len(lags)))],
+        "seconds": dt,
+    }
+
+
+def machine():
+    cpu = "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{os.cpu_count()} cores, {cpu}, {platform.platform()}"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--dir", default="bench")
+    ap.add_argument("--warm-up", type=float, default=25.0)
+    args = ap.parse_args()
+    out = {}
+    for path in sorted(glob.glob(os.path.join(args.dir, "raw", "*.json"))):
+        if os.path.basename(path) == "memory.json":
+            continue
+        out.update({k: v for k, v in load_json(path).items() if isinstance(v, (int, float))})
+
+    cores = os.cpu_count() or 1
+    scaling = {}
+    for path in glob.glob(os.path.join(args.dir, "runs", "actors-*", "metrics.csv")):
+        n = int(re.search(r"actors-(\d+)", path).group(1))
+        fig = run_figures(path, args.warm_up)
+        if fig:
+            scaling[n] = fig
+    for n, fig in sorted(scaling.items()):
+        out[f"scaling_env_steps_per_s_{n}"] = fig["env_steps_per_s"]
+        out[f"scaling_updates_per_s_{n}"] = fig["updates_per_s"]
+        out[f"learner_idle_share_{n}"] = fig["idle_share"]
+        out[f"policy_lag_p99_{n}"] = fig["policy_lag_p99"]
+    if 1 in scaling:
+        base = scaling[1]["env_steps_per_s"]
+        for n, fig in scaling.items():
+            # Ideal: one actor's rate times the cores the actors can use (the learner shares them).
+            out[f"scaling_efficiency_{n}"] = fig["env_steps_per_s"] / (base * min(n, cores))
+    mem_path = os.path.join(args.dir, "raw", "memory.json")
+    if os.path.exists(mem_path):
+        m = load_json(mem_path)
+        if m["actors_seen"]:
+            out["actor_rss_mb"] = m["actor_rss_kb_total"] / m["actors_seen"] / 1024
+            out["actor_pss_mb"] = m["actor_pss_kb_total"] / m["actors_seen"] / 1024
+        if m["learners_seen"]:
+            out["learner_rss_mb"] = m["learner_rss_kb"] / 1024
+            out["learner_pss_mb"] = m["learner_pss_kb"] / 1024
+        out["shm_mb_16"] = m["dev_shm_kb"] / 1024
+    # The keys users rely on are always present (null where a part was skipped or failed).
+    for key in REQUIRED:
+        out.setdefault(key, None)
+    with open(os.path.join(args.dir, "report.json"), "w") as f:
+        json.dump(out, f, indent=1, sort_keys=True)
+
+    def fmt(v):
+        return "—" if v is None else (f"{v:.3g}" if isinstance(v, float) else str(v))
+
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Machine: {machine()}. Written {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `scripts/bench.sh`.",
+        "Ratios are measured in the same run as their baseline; absolute figures beside them.",
+        "",
+        "## Targets",
+        "",
+        "| target | measured | bound | met |",
+        "|---|---|---|---|",
+    ]
+    ops = {">=": lambda a, b: a >= b, "<=": lambda a, b: a <= b, "<": lambda a, b: a < b}
+    for key, label, op, bound, unit in TARGETS:
+        v = out.get(key)
+        met = "—" if v is None else ("yes" if ops[op](v, bound) else "**no**")
+        lines.append(f"| {label} (`{key}`) | {fmt(v)} {unit} | {op} {bound} | {met} |")
+    lines += ["", "## Actor step, stage by stage (ms per step, one thread)", "", "| stage | cpu | paper |", "|---|---|---|"]
+    stages = sorted({k[len("actor_ms_"):-len("_cpu")] for k in out if k.startswith("actor_ms_") and k.endswith("_cpu") and "_t40" not in k})
+    for s in stages:
+        lines.append(f"| {s.replace('_', ' ')} | {fmt(out.get(f'actor_ms_{s}_cpu'))} | {fmt(out.get(f'actor_ms_{s}_paper'))} |")
+    for key in ["actor_steps_per_s", "actor_steps_per_s_t40", "actor_network_share", "actor_overhead_share", "env_steps_per_s"]:
+        lines.append(f"| {key.replace('_', ' ')} | {fmt(out.get(key + '_cpu'))} | {fmt(out.get(key + '_paper'))} |")
+    lines += ["", "## Transport (p50 / p99 µs, messages/s)", "", "| message | iceoryx2 | socket + bincode | memcpy | iceoryx2 speed-up vs socket | iceoryx2 / memcpy |", "|---|---|---|---|---|---|"]
+    for what in ["slice_cpu", "slice_paper", "weights_cpu", "weights_paper"]:
+        cells = []
+        for way in ["ipc", "socket", "memcpy"]:
+            p50, p99, rate = (out.get(f"{way}_{s}_{what}") for s in ["p50_us", "p99_us", "per_s"])
+            cells.append(f"{fmt(p50)} / {fmt(p99)} ({fmt(rate)}/s)")
+        lines.append(f"| {what.replace('_', ' ')} | " + " | ".join(cells) + f" | {fmt(out.get('ipc_speedup_' + what))} | {fmt(out.get('ipc_vs_memcpy_' + what))} |")
+    for k in sorted(k for k in out if k.startswith("broadcast_")):
+        lines.append(f"\nWeight broadcast to subscribed actors, loaded (`{k}`): {fmt(out[k])} ms.")
+    lines += ["", "## Learner update at batch 32 (ms, one thread)", "", "| profile | ours | PyTorch | ratio | PyTorch, our malloc setting | ratio |", "|---|---|---|---|---|---|"]
+    for p in ["cpu", "paper"]:
+        lines.append(f"| {p} | {fmt(out.get('learner_update_ms_' + p))} | {fmt(out.get('pytorch_update_ms_' + p))} | {fmt(out.get('learner_ratio_vs_pytorch_' + p))} | {fmt(out.get('pytorch_update_ms_same_malloc_' + p))} | {fmt(out.get('learner_ratio_vs_pytorch_same_malloc_' + p))} |")
+    lines += ["", f"## Scaling (cpu profile, `learner launch`, {cores} cores; rates after {args.warm_up:.0f} s of warm-up)", "",
+              "| actors | env steps/s | updates/s | efficiency vs ideal | learner idle | policy lag p99 |", "|---|---|---|---|---|---|"]
+    for n, fig in sorted(scaling.items()):
+        lines.append(f"| {n} | {fig['env_steps_per_s']:.0f} | {fig['updates_per_s']:.2f} | {fmt(out.get(f'scaling_efficiency_{n}'))} | {fig['idle_share']:.3f} | {fig['policy_lag_p99']:.0f} |")
+    lines += ["", "Ideal = one actor's env steps/s × min(actors, cores).", "", "## Memory (16 actors)", ""]
+    for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
+        lines.append(f"- `{k}`: {fmt(out.get(k))} MB")
+    lines.append("")
+    with open(os.path.join(args.dir, "report.md"), "w") as f:
+        f.write("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
