@@ -85,12 +85,21 @@ fn object_frequency(metrics: &[HashMap<String, String>]) -> Option<f64> {
     (!v.is_empty()).then(|| 100.0 * v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// The learner's time summed over its incarnations: `wall_s` restarts at 0 when a run resumes.
+fn trained_minutes(metrics: &[HashMap<String, String>]) -> Option<f64> {
+    let walls: Vec<f64> = metrics.iter().filter_map(|r| num(r, "wall_s")).collect();
+    let last = *walls.last()?;
+    let before_restarts: f64 = walls.windows(2).filter(|w| w[1] < w[0]).map(|w| w[0]).sum();
+    Some((before_restarts + last) / 60.0)
+}
+
 /// Collect one run's figures from its directory.
 pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
     let config = shared::Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading {}", dir.display()))?;
     let metrics = read_csv(&dir.join("metrics.csv"));
     let mut f = RunFigures { variant: config.model.variant.to_string(), minutes, ..RunFigures::default() };
     if !metrics.is_empty() {
+        f.minutes = trained_minutes(&metrics).or(minutes);
         f.updates = metrics.last().and_then(|r| num(r, "update")).unwrap_or(0.0) as u64;
         f.object_frequency = object_frequency(&metrics);
     }
@@ -185,8 +194,12 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     if let Some(w) = args.wall_s {
         let _ = writeln!(md, "Wall time of the whole reproduction: {:.0} minutes.", w / 60.0);
     }
-    if let Some(m) = args.minutes {
-        let _ = writeln!(md, "Each variant trained for {m} minutes with 16 actors.");
+    let trained: Vec<String> =
+        runs.iter().filter_map(|r| r.minutes.map(|m| format!("{} {m:.1} min ({} updates)", r.variant, r.updates))).collect();
+    if !trained.is_empty() {
+        let _ = writeln!(md, "Learner time per variant, as measured from its metrics: {}.", trained.join(", "));
+    } else if let Some(m) = args.minutes {
+        let _ = writeln!(md, "Each variant trained for {m} minutes.");
     }
     md.push_str("\nAccuracies of the newest evaluated checkpoint on the ID validation sets; object frequency is the ");
     md.push_str("share of play-state steps over the last tenth of training; transfer figures are test-set figures of ");
@@ -196,6 +209,13 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     for name in ["wm_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
         if args.out.join("figures").join(format!("{name}.png")).exists() {
             let _ = writeln!(md, "![{name}](figures/{name}.png)\n");
+        }
+    }
+    for r in &runs {
+        let dir = format!("figures/selfpred-{}", r.variant);
+        if args.out.join(&dir).join("maps.json").exists() {
+            let _ = writeln!(md, "Self-prediction maps of {} (frame | σ over forward speed × yaw rate | σ over pushes): `{dir}/`\n", r.variant);
+            let _ = writeln!(md, "![selfpred {}]({dir}/step_0016.png)\n", r.variant);
         }
     }
     md.push_str("## How it was made\n\n```sh\n");
@@ -233,5 +253,13 @@ mod tests {
             .map(|i| HashMap::from([("play_frequency".to_string(), if i < 18 { "0.0" } else { "0.5" }.to_string())]))
             .collect();
         assert_eq!(object_frequency(&rows), Some(50.0));
+    }
+
+    #[test]
+    fn trained_minutes_add_up_over_a_resume() {
+        let rows: Vec<HashMap<String, String>> =
+            [60.0, 1800.0, 3600.0, 5.0, 600.0].iter().map(|w| HashMap::from([("wall_s".to_string(), w.to_string())])).collect();
+        assert_eq!(trained_minutes(&rows), Some(70.0));
+        assert_eq!(trained_minutes(&[]), None);
     }
 }

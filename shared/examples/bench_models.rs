@@ -149,8 +149,9 @@ fn main() -> anyhow::Result<()> {
         }
         config.policy.horizon = 5;
         let (loss, encode) = step_loss_ms(&config);
-        println!("actor per-step WM loss (from cached encodings):            {loss:8.3} ms");
-        println!("  (encoding one frame with both encoders, counted above):  {encode:8.2} ms");
+        // Late fusion reuses the cached per-frame latents; early fusion runs the WM once on the window.
+        println!("actor per-step WM loss ({:?} fusion):                      {loss:8.3} ms", config.model.id_fusion);
+        println!("  (encoding one frame, counted in the decision above):     {encode:8.2} ms");
         put("step_loss_ms", loss);
         put("encode_ms", encode);
         let ours = update_ms(&config, args.updates);

@@ -181,12 +181,18 @@ fn iceoryx_slices(config: &Config, n: usize) -> anyhow::Result<Figures> {
     Ok(measure(n, config.transport.max_in_flight as u64, send, make_receive))
 }
 
-fn socket_slices(config: &Config, n: usize) -> anyhow::Result<Figures> {
-    let slice = sample_slice(config);
+/// The copying baseline: `value` is serialised with bincode, written to a Unix socket, read and
+/// deserialised into an owned `T` on the other side, whose `last` byte is read.
+fn socket<E: bincode::Encode + ?Sized, T: bincode::Decode<()>>(
+    n: usize,
+    window: u64,
+    value: &E,
+    last: impl Fn(&T) -> u8 + Send,
+) -> anyhow::Result<Figures> {
     let (mut tx, mut rx) = UnixStream::pair().context("socketpair")?;
     let bincode_config = bincode::config::standard();
     let send = move |_| {
-        let bytes = bincode::encode_to_vec(OwnedSlice::from(&slice), bincode_config).expect("encode");
+        let bytes = bincode::encode_to_vec(value, bincode_config).expect("encode");
         tx.write_all(&(bytes.len() as u64).to_le_bytes()).expect("write");
         tx.write_all(&bytes).expect("write");
     };
@@ -197,11 +203,16 @@ fn socket_slices(config: &Config, n: usize) -> anyhow::Result<Figures> {
             rx.read_exact(&mut len).expect("read");
             buffer.resize(u64::from_le_bytes(len) as usize, 0);
             rx.read_exact(&mut buffer).expect("read");
-            let (owned, _): (OwnedSlice, usize) = bincode::decode_from_slice(&buffer, bincode_config).expect("decode");
-            std::hint::black_box(owned.frames[owned.frames.len() - 1]);
+            let (owned, _): (T, usize) = bincode::decode_from_slice(&buffer, bincode_config).expect("decode");
+            std::hint::black_box(last(&owned));
         }
     };
-    Ok(measure(n, config.transport.max_in_flight as u64, send, make_receive))
+    Ok(measure(n, window, send, make_receive))
+}
+
+fn socket_slices(config: &Config, n: usize) -> anyhow::Result<Figures> {
+    let slice = OwnedSlice::from(&sample_slice(config));
+    socket(n, config.transport.max_in_flight as u64, &slice, |s: &OwnedSlice| s.frames[s.frames.len() - 1])
 }
 
 /// One memcpy of `len` bytes: p50/p99 over `n` copies, and copies per second.
@@ -248,25 +259,7 @@ fn iceoryx_weights(config: &Config, blob: &[u8], n: usize) -> anyhow::Result<Fig
 }
 
 fn socket_weights(blob: &[u8], n: usize) -> anyhow::Result<Figures> {
-    let (mut tx, mut rx) = UnixStream::pair().context("socketpair")?;
-    let bincode_config = bincode::config::standard();
-    let send = move |_| {
-        let bytes = bincode::encode_to_vec(blob, bincode_config).expect("encode");
-        tx.write_all(&(bytes.len() as u64).to_le_bytes()).expect("write");
-        tx.write_all(&bytes).expect("write");
-    };
-    let make_receive = move || {
-        let mut buffer = Vec::new();
-        move |_| {
-            let mut len = [0u8; 8];
-            rx.read_exact(&mut len).expect("read");
-            buffer.resize(u64::from_le_bytes(len) as usize, 0);
-            rx.read_exact(&mut buffer).expect("read");
-            let (owned, _): (Vec<u8>, usize) = bincode::decode_from_slice(&buffer, bincode_config).expect("decode");
-            std::hint::black_box(owned[owned.len() - 1]);
-        }
-    };
-    Ok(measure(n, 1, send, make_receive))
+    socket(n, 1, blob, |b: &Vec<u8>| b[b.len() - 1])
 }
 
 /// Milliseconds from the start of a weight broadcast to the last of `k` actors having loaded it,
@@ -324,17 +317,18 @@ fn broadcast_to_actors(config: &Config, k: usize, rounds: u64) -> anyhow::Result
     Ok(percentiles(ms).0)
 }
 
-fn row(out: &mut Map<String, Value>, what: &str, key: &str, f: Figures, bytes: usize) {
+/// One printed row; keys `<way>_p50_us_<message>` etc., e.g. `ipc_p50_us_slice_paper`.
+fn row(out: &mut Map<String, Value>, label: &str, way: &str, message: &str, f: Figures, bytes: usize) {
     println!(
-        "{what:<44} {:>9.1} {:>9.1} {:>10.0} {:>9.2}",
+        "{label:<44} {:>9.1} {:>9.1} {:>10.0} {:>9.2}",
         f.p50_us,
         f.p99_us,
         f.per_s,
         f.per_s * bytes as f64 / 1e9
     );
-    out.insert(format!("{key}_p50_us"), json!(f.p50_us));
-    out.insert(format!("{key}_p99_us"), json!(f.p99_us));
-    out.insert(format!("{key}_per_s"), json!(f.per_s));
+    out.insert(format!("{way}_p50_us_{message}"), json!(f.p50_us));
+    out.insert(format!("{way}_p99_us_{message}"), json!(f.p99_us));
+    out.insert(format!("{way}_per_s_{message}"), json!(f.per_s));
 }
 
 fn main() -> anyhow::Result<()> {
@@ -349,9 +343,9 @@ fn main() -> anyhow::Result<()> {
         let ipc = iceoryx_slices(&config, args.messages)?;
         let socket = socket_slices(&config, args.messages)?;
         let copy = memcpy(bytes, args.messages);
-        row(&mut out, "iceoryx2 (loan, fill, send, receive, view)", &format!("ipc_slice_{profile}"), ipc, bytes);
-        row(&mut out, "Unix socket + bincode (copying baseline)", &format!("socket_slice_{profile}"), socket, bytes);
-        row(&mut out, "one memcpy (floor)", &format!("memcpy_slice_{profile}"), copy, bytes);
+        row(&mut out, "iceoryx2 (loan, fill, send, receive, view)", "ipc", &format!("slice_{profile}"), ipc, bytes);
+        row(&mut out, "Unix socket + bincode (copying baseline)", "socket", &format!("slice_{profile}"), socket, bytes);
+        row(&mut out, "one memcpy (floor)", "memcpy", &format!("slice_{profile}"), copy, bytes);
         let (speedup, vs_memcpy) = (socket.p50_us / ipc.p50_us, ipc.p50_us / copy.p50_us);
         println!("   iceoryx2 vs socket: {speedup:.1}x faster (p50); vs one memcpy: {vs_memcpy:.2}x the time");
         out.insert(format!("slice_bytes_{profile}"), json!(bytes));
@@ -365,9 +359,9 @@ fn main() -> anyhow::Result<()> {
         let ipc = iceoryx_weights(&config, &blob, n)?;
         let socket = socket_weights(&blob, n)?;
         let copy = memcpy(blob.len(), n);
-        row(&mut out, "iceoryx2", &format!("ipc_weights_{profile}"), ipc, blob.len());
-        row(&mut out, "Unix socket + bincode", &format!("socket_weights_{profile}"), socket, blob.len());
-        row(&mut out, "one memcpy", &format!("memcpy_weights_{profile}"), copy, blob.len());
+        row(&mut out, "iceoryx2", "ipc", &format!("weights_{profile}"), ipc, blob.len());
+        row(&mut out, "Unix socket + bincode", "socket", &format!("weights_{profile}"), socket, blob.len());
+        row(&mut out, "one memcpy", "memcpy", &format!("weights_{profile}"), copy, blob.len());
         out.insert(format!("weights_bytes_{profile}"), json!(blob.len()));
         out.insert(format!("ipc_speedup_weights_{profile}"), json!(socket.p50_us / ipc.p50_us));
         out.insert(format!("ipc_vs_memcpy_weights_{profile}"), json!(ipc.p50_us / copy.p50_us));
