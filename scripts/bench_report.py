@@ -82,10 +82,12 @@ def main():
         out[f"scaling_updates_per_s_{n}"] = fig["updates_per_s"]
         out[f"learner_idle_share_{n}"] = fig["idle_share"]
         out[f"policy_lag_p99_{n}"] = fig["policy_lag_p99"]
-    if 1 in scaling:
-        base = scaling[1]["env_steps_per_s"]
+    # Ideal: one actor's own single-core step rate (the step benchmark) times the cores the actors
+    # can use. One actor in a run is throttled by the learner's credits, not by its core, so the
+    # 1-actor run is no baseline; the learner shares the cores, so efficiency < 1 is expected.
+    base = out.get("actor_steps_per_s_cpu")
+    if base:
         for n, fig in scaling.items():
-            # Ideal: one actor's rate times the cores the actors can use (the learner shares them).
             out[f"scaling_efficiency_{n}"] = fig["env_steps_per_s"] / (base * min(n, cores))
     mem_path = os.path.join(args.dir, "raw", "memory.json")
     if os.path.exists(mem_path):
@@ -144,7 +146,7 @@ def main():
               "| actors | env steps/s | updates/s | efficiency vs ideal | learner idle | policy lag p99 |", "|---|---|---|---|---|---|"]
     for n, fig in sorted(scaling.items()):
         lines.append(f"| {n} | {fig['env_steps_per_s']:.0f} | {fig['updates_per_s']:.2f} | {fmt(out.get(f'scaling_efficiency_{n}'))} | {fig['idle_share']:.3f} | {fig['policy_lag_p99']:.0f} |")
-    lines += ["", "Ideal = one actor's env steps/s × min(actors, cores).", "", "## Memory (16 actors)", ""]
+    lines += ["", "Ideal = the full actor step's single-core rate (above) × min(actors, cores); the learner shares the cores.", "", "## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
         lines.append(f"- `{k}`: {fmt(out.get(k))} MB")
     lines.append("")

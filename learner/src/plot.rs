@@ -109,7 +109,10 @@ struct Series {
 
 fn series(label: &str, table: &Table, x: &str, y: &str) -> Option<Series> {
     let (xs, ys) = (table.column(x)?, table.column(y)?);
-    let points: Vec<(f64, f64)> = xs.iter().zip(ys).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
+    let mut points: Vec<(f64, f64)> =
+        xs.iter().zip(ys).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
+    // Rows arrive out of order when checkpoints are evaluated after the fact (`learner validate`).
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
     (!points.is_empty()).then(|| Series { label: label.to_string(), points })
 }
 
@@ -276,6 +279,15 @@ mod tests {
         let bytes = std::fs::read(path).unwrap();
         // The PNG signature, and more than a blank image compresses to.
         bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000
+    }
+
+    #[test]
+    fn a_series_runs_in_update_order_whatever_the_row_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("validation.csv");
+        std::fs::write(&path, "update,easy_loss\n1000,0.5\n3000,0.3\n2000,0.4\n").unwrap();
+        let s = series("x", &Table::read(&path).unwrap(), "update", "easy_loss").unwrap();
+        assert_eq!(s.points, vec![(1000.0, 0.5), (2000.0, 0.4), (3000.0, 0.3)]);
     }
 
     #[test]

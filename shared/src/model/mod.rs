@@ -13,7 +13,7 @@ mod targets;
 mod trainer;
 mod world_model;
 
-pub use encoder::Encoder;
+pub use encoder::{Encoder, EncoderOptions};
 pub use models::{Architecture, Encoding, Models};
 pub use optim::Adam;
 pub use policy::{sample_boltzmann, score_candidates, Policy};

@@ -5,10 +5,9 @@ use std::collections::HashMap;
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
-use super::encoder::Encoder;
+use super::encoder::{Encoder, EncoderOptions};
 use super::self_model::SelfModel;
 use super::world_model::{InverseDynamics, LatentFuture, WorldModel};
-use super::encoder::EncoderOptions;
 use crate::config::{Config, Fusion, Variant};
 use crate::weights::{self, WeightsError, WeightsFile};
 
