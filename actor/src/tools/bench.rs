@@ -88,7 +88,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                 println!("  {stage:<26} {ms:>8.3} ms {:>6.1}%", 100.0 * ms / (1e3 * stages.total / stages.steps as f64));
             }
             println!(
-                "  neural-network share {:.1}%, overhead (history, publish, glue) {:.1}%",
+                "  neural-network share {:.1}%, overhead (history, publish) {:.1}%",
                 100.0 * stages.network() / stages.total,
                 100.0 * stages.overhead() / stages.total
             );

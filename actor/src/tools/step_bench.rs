@@ -36,17 +36,17 @@ impl Stages {
     pub fn network(&self) -> f64 {
         self.encode + self.policy + self.world_model_loss
     }
-    /// What is neither the environment nor a network: history, publish and the loop's glue.
+    /// What is neither the environment nor a network: history, publish and the loop's bookkeeping.
     pub fn overhead(&self) -> f64 {
         self.total - self.physics - self.render - self.network()
     }
     pub fn steps_per_s(&self) -> f64 {
         self.steps as f64 / self.total
     }
-    /// (name, milliseconds per step) of every stage, then the rest of the loop.
+    /// (name, milliseconds per step) of every stage; the clock reads cover the whole loop, so the
+    /// stages add up to the step.
     pub fn rows(&self) -> Vec<(&'static str, f64)> {
         let per = |s: f64| 1e3 * s / self.steps as f64;
-        let glue = self.total - self.physics - self.render - self.network() - self.history_publish;
         vec![
             ("physics", per(self.physics)),
             ("render + readback", per(self.render)),
@@ -54,7 +54,6 @@ impl Stages {
             ("policy (K candidates)", per(self.policy)),
             ("world-model loss", per(self.world_model_loss)),
             ("history + publish", per(self.history_publish)),
-            ("loop glue", per(glue)),
         ]
     }
 }
