@@ -4,7 +4,7 @@ set -euo pipefail
 
 usage() {
   cat <<'USAGE'
-Usage: ./launch.sh [--actors N] [--config FILE] [--run-dir DIR] [--updates U] [--resume] [--set K=V]...
+Usage: ./launch.sh [--actors N] [--config FILE] [--run-dir DIR] [--updates U] [--resume | --fresh] [--set K=V]...
        ./launch.sh --actors N --total-actors T --listen [ENDPOINT]          (learner host)
        ./launch.sh --actors N --total-actors T --first-actor K --connect ENDPOINT   (actor host)
 
@@ -25,7 +25,11 @@ Options:
   --run-dir DIR    where the resolved config, metrics, checkpoints and logs go
                    (default: runs/<profile>-<variant>)
   --updates U      stop after U learner updates (default: run until Ctrl-C)
-  --resume         continue from the newest checkpoint in the run directory
+  --resume         continue from the newest checkpoint in the run directory (its config must
+                   match, except --updates, threads, devices and evaluation settings)
+  --fresh          start over in a run directory that already holds a run: move it aside to
+                   <run-dir>.replaced-<UTC time> (nothing is deleted). A directory that holds a
+                   run (metrics rows or checkpoints) is refused without --resume or --fresh
   --set K=V        override one config value, e.g. --set model.variant=ID-RP (repeatable)
   -h, --help       this text
 
@@ -33,8 +37,10 @@ Every host of a run must use the same profile and --set values; an actor host wh
 match the learner host's is told which fields differ and stops.
 
 While it runs, one status line shows updates, env steps/s, play-state frequency and actors alive.
-An actor that dies is restarted; Ctrl-C or SIGTERM stops every process and removes their
-shared-memory segments. Logs: <run-dir>/logs/{learner,actor-K}.log.
+An actor that dies is restarted, unless it died 5 times in a row within 30 s of starting (then it
+is named with its log; if every actor is, the run stops). Ctrl-C or SIGTERM stops every process and
+removes their shared-memory segments; if the launcher is killed outright, its processes stop too.
+Logs: <run-dir>/logs/{learner,actor-K}.log.
 USAGE
 }
 
@@ -46,6 +52,7 @@ CONFIG="configs/cpu.toml"
 RUN_DIR=""
 UPDATES=""
 RESUME=()
+FRESH=()
 SETS=()
 TOTAL=""
 FIRST=""
@@ -58,6 +65,7 @@ while [ $# -gt 0 ]; do
     --run-dir) RUN_DIR="${2:?--run-dir needs a directory}"; shift 2 ;;
     --updates) UPDATES="${2:?--updates needs a number}"; shift 2 ;;
     --resume) RESUME=(--resume); shift ;;
+    --fresh) FRESH=(--fresh); shift ;;
     --total-actors) TOTAL="${2:?--total-actors needs a number}"; shift 2 ;;
     --first-actor) FIRST="${2:?--first-actor needs a number}"; shift 2 ;;
     --listen)
@@ -84,6 +92,9 @@ fi
 if [ ${#LISTEN[@]} -gt 0 ] && [ ${#CONNECT[@]} -gt 0 ]; then
   echo "launch.sh: --listen (learner host) and --connect (actor host) exclude each other" >&2; exit 2
 fi
+if [ ${#RESUME[@]} -gt 0 ] && [ ${#FRESH[@]} -gt 0 ]; then
+  echo "launch.sh: --resume (continue the run) and --fresh (start over) exclude each other" >&2; exit 2
+fi
 if [ -n "$UPDATES" ] && ! [[ "$UPDATES" =~ ^[1-9][0-9]*$ ]]; then
   echo "launch.sh: --updates must be a positive integer, got '$UPDATES'" >&2; exit 2
 fi
@@ -107,4 +118,4 @@ elif [ -n "$ACTORS" ]; then
 fi
 [ -n "$FIRST" ] && HOST+=(--first-actor "$FIRST")
 [ -n "$UPDATES" ] && SETS+=(--set "training.max_updates=$UPDATES")
-exec "$BIN/learner" launch --config "$CONFIG" ${RUN_DIR:+--run-dir "$RUN_DIR"} "${RESUME[@]}" "${HOST[@]}" "${LISTEN[@]}" "${CONNECT[@]}" "${SETS[@]}"
+exec "$BIN/learner" launch --config "$CONFIG" ${RUN_DIR:+--run-dir "$RUN_DIR"} "${RESUME[@]}" "${FRESH[@]}" "${HOST[@]}" "${LISTEN[@]}" "${CONNECT[@]}" "${SETS[@]}"

@@ -55,7 +55,8 @@ echo "$INVOCATION" >> "$OUT/command.txt"
 
 train() {
   local v="$1" dir="$RUNS/$1" resume=()
-  [ -d "$dir/checkpoints" ] && [ -n "$(ls -A "$dir/checkpoints" 2>/dev/null)" ] && resume=(--resume)
+  # A run directory with rows or checkpoints is only continued (learner launch refuses otherwise).
+  { [ -s "$dir/metrics.csv" ] || [ -n "$(ls -A "$dir/checkpoints" 2>/dev/null)" ]; } && resume=(--resume)
   echo "==> training $v for $MINUTES minutes ($ACTORS actors) in $dir"
   # SIGINT after M minutes: the launcher stops every process cleanly and the learner checkpoints.
   timeout -s INT "${MINUTES}m" "$BIN/learner" launch --config "$CONFIG" --run-dir "$dir" "${resume[@]}" \

@@ -1,4 +1,7 @@
-//! The binaries' command lines: help texts, and bad input named and refused with exit code 2.
+//! The binaries' command lines: help texts, bad input named and refused with exit code 2, and a run
+//! directory that already holds a run protected from being started over by accident.
+
+use std::time::Duration;
 
 use crate::util::*;
 
@@ -15,11 +18,14 @@ fn help_describes_the_options() {
     assert!(text.contains("--config") && text.contains("--set") && text.contains("--id"), "{text}");
     let (code, text) = run("learner", &["run", "--help"]);
     assert_eq!(code, 0);
-    assert!(text.contains("--resume") && text.contains("--run-dir"), "{text}");
+    assert!(text.contains("--resume") && text.contains("--fresh") && text.contains("--run-dir"), "{text}");
+    let (code, text) = run("learner", &["launch", "--help"]);
+    assert_eq!(code, 0);
+    assert!(text.contains("--resume") && text.contains("--fresh"), "{text}");
     let launch = root().join("launch.sh");
     let out = std::process::Command::new(launch).arg("--help").output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success() && text.contains("--actors") && text.contains("--updates"), "{text}");
+    assert!(out.status.success() && text.contains("--actors") && text.contains("--updates") && text.contains("--fresh"), "{text}");
 }
 
 #[test]
@@ -44,13 +50,14 @@ fn a_bad_config_value_names_the_field_and_exits_2() {
 #[test]
 fn launch_refuses_bad_flags_with_exit_2() {
     let launch = root().join("launch.sh");
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 7] = [
         (&["--actors", "zero"], "--actors"),
         (&["--bogus"], "--bogus"),
         (&["--config", "/nonexistent.toml"], "--config"),
         (&["--actors", "0"], "--listen"),
         (&["--listen", "--connect", "tcp/10.0.0.5:7447"], "exclude each other"),
         (&["--total-actors", "-3"], "--total-actors"),
+        (&["--resume", "--fresh"], "--fresh"),
     ];
     for (args, named) in cases {
         let out = std::process::Command::new(&launch).args(args).output().unwrap();
@@ -58,4 +65,85 @@ fn launch_refuses_bad_flags_with_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(named), "{args:?} should name {named}: {stderr}");
     }
+}
+
+/// What a refusal must say: the directory and both ways on.
+fn assert_refused(what: &str, code: i32, text: &str, run_dir: &std::path::Path) {
+    assert_eq!(code, 2, "{what}: {text}");
+    assert!(text.contains(&run_dir.display().to_string()), "{what} should name {}: {text}", run_dir.display());
+    assert!(text.contains("--resume") && text.contains("--fresh"), "{what} should name --resume and --fresh: {text}");
+}
+
+#[test]
+fn a_run_directory_that_holds_a_run_is_refused_and_left_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    old_run(&run_dir);
+    let before = snapshot(&run_dir);
+    let ckpts_before = learner::checkpoint::list(&run_dir.join("checkpoints"));
+    let cfg = smoke_config();
+    let (cfg, rd) = (cfg.to_str().unwrap(), run_dir.to_str().unwrap());
+    for sub in ["run", "launch"] {
+        let (code, text) = run("learner", &[sub, "--config", cfg, "--run-dir", rd]);
+        assert_refused(&format!("learner {sub}"), code, &text, &run_dir);
+        // Only metrics rows and checkpoints make a run; here both are there, and both are said.
+        assert!(text.contains("2 rows in metrics.csv") && text.contains("ckpt-0000000010.bin"), "{text}");
+    }
+    // The two ways on exclude each other.
+    let (code, text) = run("learner", &["run", "--config", cfg, "--run-dir", rd, "--resume", "--fresh"]);
+    assert!(code == 2 && text.contains("--fresh"), "{text}");
+    assert_eq!(snapshot(&run_dir), before, "a refused start changed the run directory");
+    assert_eq!(learner::checkpoint::list(&run_dir.join("checkpoints")), ckpts_before);
+}
+
+#[test]
+fn resuming_with_a_different_config_is_refused_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    old_run(&run_dir);
+    let before = snapshot(&run_dir);
+    let cfg = smoke_config();
+    let (cfg, rd) = (cfg.to_str().unwrap(), run_dir.to_str().unwrap());
+    for sub in ["run", "launch"] {
+        let (code, text) = run("learner", &[sub, "--config", cfg, "--run-dir", rd, "--resume", "--set", "model.variant=ID-RP", "--set", "policy.beta=2.5"]);
+        assert_eq!(code, 2, "learner {sub}: {text}");
+        assert!(text.contains("model.variant: \"ID-SP\" -> \"ID-RP\""), "learner {sub} should name model.variant: {text}");
+        assert!(text.contains("policy.beta: ") && text.contains("-> 2.5"), "learner {sub} should name policy.beta: {text}");
+        assert!(!text.contains("max_updates:"), "only differing fields are listed: {text}");
+    }
+    assert_eq!(snapshot(&run_dir), before, "a refused resume changed the run directory");
+}
+
+#[test]
+fn a_fresh_start_moves_the_old_run_aside_intact() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    old_run(&run_dir);
+    let before = snapshot(&run_dir);
+    let mut learner = command("learner")
+        .args(["run", "--fresh", "--config"]).arg(smoke_config()).arg("--run-dir").arg(&run_dir)
+        .args(["--set", "transport.service_prefix=\"it-cli-fresh\""])
+        .stdin(std::process::Stdio::null()).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped())
+        .spawn().unwrap();
+    // metrics.csv is opened once the learner is on iceoryx2 (and stops cleanly on SIGTERM).
+    wait_for(Duration::from_secs(120), "the new run's metrics.csv", || run_dir.join("metrics.csv").exists() && run_dir.join("tb").exists());
+    signal(learner.id(), "TERM");
+    wait_exit(&mut learner, Duration::from_secs(60));
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut learner.stderr.take().unwrap(), &mut text).unwrap();
+
+    let aside: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run.replaced-")).collect();
+    assert_eq!(aside.len(), 1, "one copy moved aside: {aside:?}");
+    assert!(text.contains(&format!("aside to {}", aside[0].display())), "says where the old run went: {text}");
+    assert_eq!(snapshot(&aside[0]), before, "the old run moved aside is intact");
+    assert!(metrics(&run_dir).is_empty(), "the new run starts without the old rows");
+}
+
+#[test]
+fn a_bad_playroom_umask_is_refused_with_exit_2() {
+    let (code, text) = output(command("learner").args(["--version"]).env("PLAYROOM_UMASK", "rw-r--r--"));
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("PLAYROOM_UMASK") && text.contains("rw-r--r--"), "{text}");
 }

@@ -3,6 +3,8 @@
 //! `scripts/test.sh` builds (via scripts/setup.sh) and fail with a clear message when they are missing.
 
 mod cli;
+mod launcher;
+mod hostile;
 mod network;
 mod processes;
 mod transport;

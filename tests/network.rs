@@ -1,8 +1,9 @@
 //! Actors on other hosts (deploy/bridge): a learner "host" and two actor "hosts" on this machine,
 //! each in its own network namespace (veth pairs, 10.213.x.y addresses of its own) and with its own
 //! /dev/shm and /tmp/iceoryx2, so iceoryx2 cannot reach across and every slice, weight and credit
-//! goes through zenoh. Needs root (network namespaces, mounts); without it the test says so and
-//! skips, and `scripts/netns_test.sh` runs it by hand.
+//! goes through zenoh, on a listener that admits only the run's user/password (a peer without
+//! them gets nothing through and stops nobody). Needs root (network namespaces, mounts); without
+//! it the test says so and skips, and `scripts/netns_test.sh` runs it by hand.
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -98,6 +99,30 @@ fn launch_on(ns: &Netns, run_dir: &Path, args: &[String]) -> Child {
     cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("spawn a host's launcher")
 }
 
+/// An intruder in `ns`: a real actor host's bridge with the run's layout (`sets`) but none of its
+/// credentials, connecting to `endpoint`. It runs on this machine's /dev/shm, not a host's private
+/// one, so the test can hand it slices on its iceoryx2 services; its log goes to `log`.
+fn intruder_on(ns: &Netns, endpoint: &str, sets: &[String], log: &Path) -> Child {
+    let c = command("bridge");
+    let mut cmd = Command::new("ip");
+    cmd.current_dir(root()).args(["netns", "exec", &ns.name]).arg(c.get_program());
+    cmd.arg("--config").arg(smoke_config()).args(["--role", "actors", "--endpoint", endpoint]);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    for (k, v) in c.get_envs() {
+        if let Some(v) = v {
+            cmd.env(k, v);
+        }
+    }
+    let log = std::fs::File::create(log).expect("the intruder's log");
+    cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log).spawn().expect("spawn the intruder's bridge")
+}
+
+fn slices_refused(run: &Path) -> f64 {
+    column(&metrics(run), "slices_refused").last().copied().expect("metrics.csv has rows")
+}
+
 fn joined(run: &Path, actor: u64) -> usize {
     log_events(&log(run, "learner"), "actor joined").iter().filter(|e| field(e, "actor") == actor).count()
 }
@@ -113,15 +138,21 @@ fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor
     let (hub, hosts) = topology(&tag, 2);
     let dir = tempfile::tempdir().unwrap();
     let common = ["--set".to_string(), "training.actors=2".to_string(), "--set".to_string(), "transport.service_prefix=\"it-net\"".to_string()];
+    // The learner host listens on its veth addresses, so it must check who connects: only the
+    // users of its dictionary file may (a listener off loopback without it is refused).
+    let users = dir.path().join("users.txt");
+    std::fs::write(&users, "actor-host:netns-s3cret\n").unwrap();
     let learner_run = dir.path().join("learner");
     let mut learner_args = vec!["--local-actors".into(), "0".into(), "--listen".into(), "tcp/10.213.1.1:7447".into(), "tcp/10.213.2.1:7447".into()];
     learner_args.extend(common.clone());
+    learner_args.extend(["--set".into(), format!("network.auth_dictionary_file=\"{}\"", users.display())]);
     let mut launchers = vec![launch_on(&hub, &learner_run, &learner_args)];
     let host_runs: Vec<_> = (0..2).map(|i| dir.path().join(format!("host{i}"))).collect();
     for (i, host) in hosts.iter().enumerate() {
         let mut args = vec!["--local-actors".into(), "1".into(), "--first-actor".into(), i.to_string()];
         args.extend(["--connect".into(), format!("tcp/10.213.{}.1:7447", i + 1)]);
         args.extend(common.clone());
+        args.extend(["--set", "network.auth_user=\"actor-host\"", "--set", "network.auth_password=\"netns-s3cret\""].map(String::from));
         launchers.push(launch_on(host, &host_runs[i], &args));
     }
 
@@ -129,6 +160,42 @@ fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor
     wait_for(LONG, "30 updates from the remote actors", || metrics(&learner_run).len() >= 30);
     wait_for(LONG, "both remote actors' slices", || joined(&learner_run, 0) >= 1 && joined(&learner_run, 1) >= 1);
     assert!(log(&learner_run, "bridge").contains("a remote actor joined"), "the learner host's bridge carried no slices");
+
+    // An intruder without credentials in host 1's namespace dials the learner host's endpoint with
+    // the run's layout and is handed well-formed slices of an actor id no host of this run has.
+    // Without the dictionary file it would be served the learner's weights, and its slices would
+    // reach the learner (that actor joined, or slices refused). Its link is refused instead, and
+    // it keeps retrying while host 1, on the same address, trains on undisturbed.
+    let intruder_sets = ["training.actors=2".to_string(), format!("transport.service_prefix=\"it-net-intruder-{tag}\"")];
+    let intruder_config = shared::Config::load(&smoke_config(), &intruder_sets).expect("the intruder's config");
+    let intruder_log = dir.path().join("intruder.log");
+    let mut intruder = intruder_on(&hosts[1], "tcp/10.213.2.1:7447", &intruder_sets, &intruder_log);
+    let layout = shared::wire::SliceLayout::new(&intruder_config);
+    let stranger = intruder_config.training.actors as u64;
+    let fake = slice_of(&layout, shared::wire::SliceHeader { actor_id: stranger as u32, incarnation: 0xbad, ..layout.header() });
+    let local = shared::transport::Transport::open(&intruder_config, &format!("actor-{stranger}")).unwrap();
+    let (publisher, notifier) = (local.history_publisher().unwrap(), local.history_notifier().unwrap());
+    let refused = slices_refused(&learner_run);
+    let host1_bridge = child_matching(launchers[2].id(), &["bridge", "--role actors"]).expect("host 1's bridge is running");
+    let (before, knocking) = (metrics(&learner_run).len(), std::time::Instant::now());
+    wait_for(LONG, "20 updates while the intruder retries", || {
+        shared::transport::Transport::publish_slice(&publisher, &layout, &fake).expect("handing the intruder a slice");
+        let _ = notifier.notify();
+        metrics(&learner_run).len() >= before + 20 && knocking.elapsed() >= Duration::from_secs(10)
+    });
+    assert!(intruder.try_wait().unwrap().is_none(), "the intruder's bridge died, so it tested nothing: {}", std::fs::read_to_string(&intruder_log).unwrap_or_default());
+    signal(intruder.id(), "TERM");
+    assert!(wait_exit(&mut intruder, Duration::from_secs(30)).success(), "the intruder's bridge failed to stop");
+    let intruder_text = std::fs::read_to_string(&intruder_log).unwrap();
+    let stopped = log_events(&intruder_text, "bridge stopped");
+    assert_eq!(stopped.len(), 1, "the intruder's bridge logged no counters: {intruder_text}");
+    assert!(field(&stopped[0], "slices") > 0, "the intruder was handed no slices, so the refusal was not its link's: {intruder_text}");
+    assert_eq!((field(&stopped[0], "weights"), field(&stopped[0], "progress")), (0, 0), "the intruder received weights or credits: {intruder_text}");
+    assert!(!intruder_text.contains("layout matches"), "the intruder got the learner host's layout: {intruder_text}");
+    assert_eq!(slices_refused(&learner_run), refused, "the intruder's slices reached the learner");
+    assert_eq!(joined(&learner_run, stranger), 0, "the intruder's slices reached the learner");
+    assert_eq!(child_matching(launchers[2].id(), &["bridge", "--role actors"]), Some(host1_bridge), "host 1's bridge restarted beside the intruder");
+    drop((publisher, notifier, local));
 
     // Kill host 0's actor: its launcher restarts it, the new incarnation rejoins, training goes on.
     let victim = child_matching(launchers[1].id(), &["actor", "--id 0"]).expect("host 0's actor is running");
@@ -159,6 +226,35 @@ fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor
     }
 }
 
+/// `learner launch --listen E` and `bridge --endpoint E` replace the config's endpoints; an
+/// unsecured E off loopback is refused as a bad config value would be (exit code 2), before the
+/// run directory is written or any process starts.
+#[test]
+fn an_unsecured_listener_on_the_network_is_refused_before_anything_starts() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    let prefix = format!("transport.service_prefix=\"it-net-refused-{}\"", std::process::id());
+    let launch = command("learner")
+        .arg("launch").arg("--config").arg(smoke_config()).arg("--run-dir").arg(&run_dir)
+        .args(["--set", &prefix, "--local-actors", "0", "--listen", "tcp/0.0.0.0:7447"])
+        .stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped())
+        .spawn().expect("spawn learner launch");
+    let bridge = command("bridge")
+        .arg("--config").arg(smoke_config())
+        .args(["--set", &prefix, "--role", "learner", "--endpoint", "tcp/127.0.0.1:7447", "--endpoint", "tcp/0.0.0.0:7447"])
+        .stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped())
+        .spawn().expect("spawn bridge");
+    for (name, mut child) in [("learner launch", launch), ("bridge", bridge)] {
+        let code = wait_exit(&mut child, Duration::from_secs(30)).code();
+        let mut stderr = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+        assert_eq!(code, Some(2), "{name}: {stderr}");
+        assert!(stderr.contains("network.listen: tcp/0.0.0.0:7447 is not loopback") && stderr.contains("network.insecure"), "{name}: {stderr}");
+    }
+    assert!(!run_dir.exists(), "learner launch wrote {} before refusing", run_dir.display());
+}
+
 /// A self-signed CA and a server certificate for 127.0.0.1, made with the openssl CLI.
 fn make_certs(dir: &Path) -> Option<()> {
     let run = |args: &[&str]| Command::new("openssl").current_dir(dir).args(args).stderr(Stdio::null()).stdout(Stdio::null()).status().map(|s| s.success()).unwrap_or(false);
@@ -179,6 +275,18 @@ fn bridged_host(host: &str, tag: &str, edit: impl FnOnce(&mut shared::config::Ne
     c
 }
 
+/// A well-formed slice with `header` (zero actions and losses, every frame byte 7).
+fn slice_of(layout: &shared::wire::SliceLayout, header: shared::wire::SliceHeader) -> shared::wire::HistorySlice {
+    shared::wire::HistorySlice {
+        header,
+        actions: vec![0.0; layout.actions_len() / 4],
+        masked_actions: vec![0.0; layout.actions_len() / 4],
+        losses: vec![0.0; layout.losses_len() / 4],
+        truth: Default::default(),
+        frames: vec![7; layout.frames_len()],
+    }
+}
+
 /// Publish slices as actor 0 on `from` until `to`'s subscriber holds one, or `within` passes.
 fn slice_arrives(from: &shared::Config, to: &shared::Config, within: Duration) -> bool {
     use shared::transport::Transport;
@@ -187,14 +295,7 @@ fn slice_arrives(from: &shared::Config, to: &shared::Config, within: Duration) -
     let (publisher, notifier) = (actor.history_publisher().unwrap(), actor.history_notifier().unwrap());
     let learner = Transport::open(to, "learner").unwrap();
     let subscriber = learner.history_subscriber().unwrap();
-    let slice = shared::wire::HistorySlice {
-        header: layout.header(),
-        actions: vec![0.0; layout.actions_len() / 4],
-        masked_actions: vec![0.0; layout.actions_len() / 4],
-        losses: vec![0.0; layout.losses_len() / 4],
-        truth: Default::default(),
-        frames: vec![7; layout.frames_len()],
-    };
+    let slice = slice_of(&layout, layout.header());
     let start = std::time::Instant::now();
     while start.elapsed() < within {
         Transport::publish_slice(&publisher, &layout, &slice).unwrap();

@@ -172,7 +172,10 @@ fn malformed_slices_are_refused_counted_and_never_trained_on() {
     }
     let n = metrics(&run).len();
     wait_for(LONG, "training to continue", || metrics(&run).len() >= n + 10);
-    let losses = column(&metrics(&run), "loss_id");
+    let rows = metrics(&run);
+    let losses = column(&rows, "loss_id");
+    // A non-finite loss is written as an empty cell, which `column` skips: count the cells too.
+    assert_eq!(losses.len(), rows.len(), "a row without a finite loss: a refused NaN slice reached a model");
     assert!(losses.iter().all(|l| l.is_finite()), "a refused NaN slice reached a model");
     stop_and_check_clean(launcher, prefix, &[], &shm_before);
 }

@@ -47,13 +47,19 @@ pub fn command(bin_name: &str) -> Command {
 
 /// `learner launch` on the smoke profile with its own service prefix, run dir and overrides.
 pub fn launch(run_dir: &Path, prefix: &str, sets: &[&str]) -> Child {
+    launch_command(run_dir, prefix, sets).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("spawn learner launch")
+}
+
+/// The command [`launch`] runs, for tests that add flags, environment or pipes.
+pub fn launch_command(run_dir: &Path, prefix: &str, sets: &[&str]) -> Command {
     let mut c = command("learner");
     c.arg("launch").arg("--config").arg(smoke_config()).arg("--run-dir").arg(run_dir);
     c.args(["--set", &format!("transport.service_prefix=\"{prefix}\"")]);
     for s in sets {
         c.args(["--set", s]);
     }
-    c.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("spawn learner launch")
+    c.stdin(Stdio::null());
+    c
 }
 
 /// Poll `cond` every 100 ms until it holds or `timeout` passes.
@@ -157,4 +163,48 @@ pub fn log_events(text: &str, message: &str) -> Vec<std::collections::HashMap<St
 
 pub fn field(e: &std::collections::HashMap<String, String>, k: &str) -> u64 {
     e.get(k).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("no numeric field {k} in {e:?}"))
+}
+
+/// A run directory as a finished run leaves it, made without training: the smoke profile's
+/// resolved config, metrics rows, two checkpoints and a log. Returns the config it holds.
+pub fn old_run(run_dir: &Path) -> shared::Config {
+    let config = shared::Config::load(&smoke_config(), &[]).unwrap();
+    config.write_resolved(run_dir).unwrap();
+    std::fs::write(run_dir.join("metrics.csv"), "update,wall_s,loss_id\n1,0.500,2.1\n2,1.000,2.0\n").unwrap();
+    for v in [5, 10] {
+        let counters = learner::checkpoint::Counters { policy_version: v, variant: "ID-SP".into(), profile: "smoke".into(), ..Default::default() };
+        learner::checkpoint::save(&run_dir.join("checkpoints"), &counters, format!("weights {v}").as_bytes(), 3).unwrap();
+    }
+    std::fs::create_dir_all(run_dir.join("logs")).unwrap();
+    std::fs::write(run_dir.join("logs/learner.log"), "the old run's log\n").unwrap();
+    config
+}
+
+/// Every file under `dir` (relative path → bytes), to show a directory was left as it was.
+pub fn snapshot(dir: &Path) -> std::collections::BTreeMap<PathBuf, Vec<u8>> {
+    fn walk(root: &Path, dir: &Path, out: &mut std::collections::BTreeMap<PathBuf, Vec<u8>>) {
+        for entry in std::fs::read_dir(dir).unwrap().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                walk(root, &path, out);
+            } else {
+                out.insert(path.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&path).unwrap());
+            }
+        }
+    }
+    let mut out = std::collections::BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+/// Permission bits of a file or directory.
+pub fn mode(path: &Path) -> u32 {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).permissions().mode() & 0o777
+}
+
+/// Run a command to its end; its exit code and stdout + stderr.
+pub fn output(c: &mut Command) -> (i32, String) {
+    let out = c.output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr))
 }

@@ -19,7 +19,7 @@ use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use shared::model::{Encoding, Models, Policy};
 use shared::transport::{HistoryPublisher, ProgressSubscriber, Transport, WeightsSubscriber};
-use shared::wire::{SliceHeader, SliceLayout, FORMAT_VERSION};
+use shared::wire::{SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 use shared::Config;
 use tch::Tensor;
 
@@ -50,10 +50,36 @@ struct Credits {
     changed: Option<Instant>,
 }
 
-/// Weights the actor is acting with.
+/// Weights the actor is acting with, and the broadcasts it refused.
 #[derive(Debug, Default)]
 struct WeightsState {
     policy_version: Option<u64>,
+    /// The incarnation of the learner that broadcast the weights in use (once `policy_version` is set).
+    learner_incarnation: u64,
+    /// Broadcast blobs refused: of another format version, unreadable, or weights that do not fit
+    /// this model or hold NaN/inf. Each left the weights in use as they were.
+    refused: u64,
+}
+
+impl WeightsState {
+    /// Whether weights broadcast with `header` should replace those in use: the first weights, any
+    /// from another learner incarnation (a learner resumed from a checkpoint restarts at its older
+    /// version, and its predecessor's versions mean nothing to it), or a higher version from the
+    /// same incarnation. Anything else is a replay or a straggler and must not move the actor back.
+    /// Only weights actually taken are recorded here, so a refused blob's version, however high,
+    /// never blocks the good ones after it.
+    fn should_take(&self, header: &WeightsHeader) -> bool {
+        match self.policy_version {
+            None => true,
+            Some(in_use) => header.learner_incarnation != self.learner_incarnation || header.policy_version > in_use,
+        }
+    }
+
+    /// Record that the weights broadcast with `header` are now in use.
+    fn taken(&mut self, header: &WeightsHeader) {
+        self.policy_version = Some(header.policy_version);
+        self.learner_incarnation = header.learner_incarnation;
+    }
 }
 
 pub struct ActorLoop {
@@ -83,12 +109,16 @@ impl ActorLoop {
         shared::model::init_torch(config.policy.threads);
         tch::manual_seed(seed as i64);
         let device = shared::model::device(&config.policy.device);
-        let transport = Transport::open(&config, &format!("actor-{id}")).context("opening iceoryx2 services")?;
+        // Never 0 (the learner's empty slot); in the node name, so the learner can tell whether
+        // this incarnation's process is alive before it lets another take over the id.
+        let incarnation = rand::rng().next_u64() | 1;
+        let node = shared::transport::actor_node_name(id, incarnation);
+        let transport = Transport::open(&config, &node).context("opening iceoryx2 services")?;
         let fixed_shape = config.playroom.fixed_shape_per_actor.then_some(id as usize % 16);
         let playroom = Playroom::new(&config.playroom, seed, fixed_shape).context("building the playroom")?;
         Ok(ActorLoop {
             id,
-            incarnation: rand::rng().next_u64(),
+            incarnation,
             publisher: transport.history_publisher()?,
             notifier: transport.history_notifier()?,
             weights: transport.weights_subscriber()?,
@@ -196,7 +226,11 @@ impl ActorLoop {
             self.take_newest_weights()?;
             if self.weights_state.policy_version.is_none() {
                 if last_log.elapsed() > Duration::from_secs(10) {
-                    tracing::info!(id = self.id, waited_s = started.elapsed().as_secs(), "waiting for the learner's weights");
+                    // A refused blob leaves the actor waiting; say so, or it looks like no learner.
+                    tracing::info!(
+                        id = self.id, waited_s = started.elapsed().as_secs(), refused = self.weights_state.refused,
+                        "waiting for the learner's weights"
+                    );
                     last_log = Instant::now();
                 }
                 std::thread::sleep(Duration::from_millis(20));
@@ -205,27 +239,63 @@ impl ActorLoop {
         Ok(true)
     }
 
-    /// Load the newest broadcast weights if they differ from the ones in use. Never blocks.
+    /// Load broadcast weights that move the actor forward (`WeightsState::should_take`). Never
+    /// blocks, and nothing a publisher sends ends the actor: a blob that does not load is refused
+    /// (counted, logged) and the actor acts on with the weights it has, which `load_weights` leaves
+    /// untouched. Only a failing subscriber port is an error.
     fn take_newest_weights(&mut self) -> Result<()> {
-        let mut newest = None;
+        // One sample at a time, each released before the next is received: the port lends one
+        // sample per publisher, and with several publishers (a restarted learner overlapping its
+        // predecessor, a tool) the last to arrive is not necessarily the newest.
         while let Some(sample) = self.weights.receive().context("receiving weights")? {
-            newest = Some(sample);
+            let header = *sample.user_header();
+            if header.format_version != FORMAT_VERSION {
+                let reason = format!("format version {}, expected {FORMAT_VERSION}", header.format_version);
+                self.refuse_weights(&header, &reason);
+                continue;
+            }
+            if !self.weights_state.should_take(&header) {
+                tracing::debug!(
+                    id = self.id, policy_version = header.policy_version, learner_incarnation = header.learner_incarnation,
+                    in_use = self.weights_state.policy_version, "ignoring weights no newer than those in use"
+                );
+                continue;
+            }
+            if let Err(e) = self.models.load_weights(sample.payload()) {
+                self.refuse_weights(&header, &e);
+                continue;
+            }
+            let state = &mut self.weights_state;
+            if state.policy_version.is_none() {
+                tracing::info!(id = self.id, policy_version = header.policy_version, "got the learner's weights; acting");
+            } else if header.learner_incarnation != state.learner_incarnation {
+                tracing::info!(
+                    id = self.id, policy_version = header.policy_version, previous = state.policy_version,
+                    "took the weights of a new learner incarnation"
+                );
+            }
+            state.taken(&header);
         }
-        let Some(sample) = newest else { return Ok(()) };
-        let header = *sample.user_header();
-        if header.format_version != FORMAT_VERSION {
-            tracing::warn!(got = header.format_version, "ignoring weights of another format version");
-            return Ok(());
-        }
-        if self.weights_state.policy_version == Some(header.policy_version) {
-            return Ok(());
-        }
-        self.models.load_weights(sample.payload()).context("loading broadcast weights")?;
-        if self.weights_state.policy_version.is_none() {
-            tracing::info!(id = self.id, policy_version = header.policy_version, "got the learner's weights; acting");
-        }
-        self.weights_state.policy_version = Some(header.policy_version);
         Ok(())
+    }
+
+    /// Count a refused blob and log it, rate-limited (the first, then every power of two) so a
+    /// publisher sending garbage on every update cannot flood the log.
+    fn refuse_weights(&mut self, header: &WeightsHeader, reason: &dyn std::fmt::Display) {
+        self.weights_state.refused += 1;
+        let refused = self.weights_state.refused;
+        if refused.is_power_of_two() {
+            tracing::warn!(
+                id = self.id, refused, policy_version = header.policy_version,
+                learner_incarnation = header.learner_incarnation, in_use = self.weights_state.policy_version,
+                "refused broadcast weights, acting on with those in use: {reason}"
+            );
+        }
+    }
+
+    /// Broadcast weight blobs refused since the actor started.
+    pub fn weights_refused(&self) -> u64 {
+        self.weights_state.refused
     }
 
     fn read_credits(&mut self) -> Result<()> {
@@ -241,7 +311,9 @@ impl ActorLoop {
             }
             let i = 2 * self.id as usize;
             let payload = sample.payload();
-            if payload.len() > i + 1 && payload[i] == self.incarnation && payload[i + 1] != self.credits.consumed {
+            // More done than we ever sent would free every credit at once: not from our learner.
+            let plausible = |done: u64| done <= self.stats.contributions;
+            if payload.len() > i + 1 && payload[i] == self.incarnation && payload[i + 1] != self.credits.consumed && plausible(payload[i + 1]) {
                 self.credits.consumed = payload[i + 1];
                 self.credits.changed = Some(Instant::now());
             }
@@ -303,5 +375,44 @@ impl ActorLoop {
         self.stats.contributions += 1;
         let _ = self.notifier.notify();
         Ok(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(learner_incarnation: u64, policy_version: u64) -> WeightsHeader {
+        WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version, learner_incarnation }
+    }
+
+    /// Take `h` if the rule says so, as `take_newest_weights` does for blobs that load.
+    fn offer(state: &mut WeightsState, h: WeightsHeader) -> bool {
+        let take = state.should_take(&h);
+        if take {
+            state.taken(&h);
+        }
+        take
+    }
+
+    #[test]
+    fn weights_versions_only_move_forward_within_one_learner_incarnation() {
+        let (a, b) = (0xa11ce, 0xb0b);
+        let mut state = WeightsState::default();
+        assert!(offer(&mut state, header(a, 5)), "the first weights are taken, whatever their version");
+        assert!(!offer(&mut state, header(a, 5)), "the same version again (a history replay)");
+        assert!(!offer(&mut state, header(a, 3)), "an older version of the same learner");
+        assert!(offer(&mut state, header(a, 6)), "a newer version of the same learner");
+        assert_eq!(state.policy_version, Some(6));
+
+        // A learner resumed from a checkpoint comes back at an older version, as a new incarnation.
+        assert!(offer(&mut state, header(b, 2)), "a new learner incarnation, at an older version");
+        assert_eq!((state.policy_version, state.learner_incarnation), (Some(2), b));
+        assert!(!offer(&mut state, header(b, 1)), "an older version of the new learner");
+
+        // A refused blob (it did not load) is never recorded: its high version blocks nothing.
+        assert!(state.should_take(&header(b, 1_000_000)));
+        assert!(offer(&mut state, header(b, 3)), "the next good version after a refused one");
+        assert_eq!(state.policy_version, Some(3));
     }
 }

@@ -36,6 +36,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     tracing::info!(id = args.id, profile = %config.profile, variant = %config.model.variant, "actor starting");
     let mut actor = actor_loop::ActorLoop::new(config, args.id)?;
     actor.run(args.max_steps)?;
-    tracing::info!(id = args.id, env_steps = actor.stats.env_steps, contributions = actor.stats.contributions, "actor stopped");
+    tracing::info!(
+        id = args.id, env_steps = actor.stats.env_steps, contributions = actor.stats.contributions,
+        weights_refused = actor.weights_refused(), "actor stopped"
+    );
     Ok(())
 }

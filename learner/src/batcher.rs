@@ -1,14 +1,23 @@
 //! Slices from live actors → a batch (SPEC §5, learner step 1).
 //!
-//! Every received slice is checked against this learner's layout first; a malformed one is refused
-//! and counted, never queued. Queued slices wait per actor; a batch takes from the actors round-robin
-//! so it is as even as the live actors allow, and a dead actor simply stops contributing.
+//! Every received slice is checked against this learner's layout and the physical limits of its
+//! config, and against what the same actor sent before (counters only move forward, and no faster
+//! than an actor can step); a refused one is counted by reason, never queued. A new incarnation of
+//! an actor id takes over only once the old one is gone. Queued slices wait per actor, at most
+//! `transport.max_queued_contributions` contributions each (older ones are dropped and counted); a
+//! batch takes from the actors round-robin so it is as even as the live actors allow.
 
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
+use std::time::{Duration, Instant};
 
 use shared::model::Batch;
-use shared::wire::{HistorySlice, SliceError, SliceHeader, SliceLayout, SLICE_ACTIONS, SLICE_FRAMES};
+use shared::wire::{HistorySlice, SliceError, SliceHeader, SliceLayout, SliceLimits, SLICE_ACTIONS, SLICE_FRAMES};
+use shared::Config;
 use tch::{Device, Tensor};
+
+/// Faster than any playroom steps (the bare 64x64 playroom renders ~9k steps/s on one core): the
+/// bound on how fast one actor's env-step counter may grow between two of its slices.
+const MAX_ENV_STEPS_PER_S: f64 = 100_000.0;
 
 /// One actor as the learner sees it.
 #[derive(Debug, Default, Clone)]
@@ -20,9 +29,11 @@ struct ActorSlot {
     done: u64,
     /// The newest contribution a slice was taken from, and how many of its slices were taken.
     taking: (u64, usize),
-    /// The newest cumulative statistics this incarnation reported.
-    stats: Stats,
-    /// Statistics already counted into `totals` for this incarnation.
+    /// The newest accepted header of this incarnation and when it arrived.
+    last: Option<(SliceHeader, Instant)>,
+    /// This incarnation was seen as a live process on this machine (a remote actor never is).
+    local: bool,
+    /// This incarnation's statistics already counted into `totals`.
     counted: Stats,
 }
 
@@ -44,39 +55,60 @@ impl Stats {
             env_steps: self.env_steps.saturating_sub(o.env_steps),
             play_steps: self.play_steps.saturating_sub(o.play_steps),
             play2_steps: self.play2_steps.saturating_sub(o.play2_steps),
-            distance_sum: self.distance_sum - o.distance_sum,
+            distance_sum: (self.distance_sum - o.distance_sum).max(0.0),
         }
     }
     fn add(&mut self, o: &Stats) {
-        self.env_steps += o.env_steps;
-        self.play_steps += o.play_steps;
-        self.play2_steps += o.play2_steps;
+        self.env_steps = self.env_steps.saturating_add(o.env_steps);
+        self.play_steps = self.play_steps.saturating_add(o.play_steps);
+        self.play2_steps = self.play2_steps.saturating_add(o.play2_steps);
         self.distance_sum += o.distance_sum;
     }
 }
 
-/// Refused slices by reason.
+/// Refused slices by reason, indexed like [`SliceError::REASONS`].
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
-pub struct Refused {
-    pub format_version: u64,
-    pub length: u64,
-    pub non_finite: u64,
-    pub actor_id: u64,
-}
+pub struct Refused(pub [u64; SliceError::REASONS.len()]);
 
 impl Refused {
     pub fn total(&self) -> u64 {
-        self.format_version + self.length + self.non_finite + self.actor_id
+        self.0.iter().fold(0, |a, b| a.saturating_add(*b))
     }
+    pub fn count(&mut self, e: &SliceError) {
+        let n = &mut self.0[e.reason()];
+        *n = n.saturating_add(1);
+    }
+    /// (reason, count) pairs, for metrics and checkpoints.
+    pub fn by_reason(&self) -> impl Iterator<Item = (&'static str, u64)> + '_ {
+        SliceError::REASONS.iter().copied().zip(self.0.iter().copied())
+    }
+    pub fn plus(&self, o: &Refused) -> Refused {
+        Refused(std::array::from_fn(|i| self.0[i].saturating_add(o.0[i])))
+    }
+}
+
+/// What accepting a slice did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Accepted {
+    Queued,
+    /// The first slice of an actor incarnation this learner had not seen.
+    Joined,
 }
 
 #[derive(Debug)]
 pub struct Batcher {
     layout: SliceLayout,
+    limits: SliceLimits,
     slices_per_actor: usize,
+    max_queue: usize,
+    takeover: Duration,
     slots: Vec<ActorSlot>,
     cursor: usize,
+    /// (id, incarnation) of the actor processes alive on this machine, as of the last dead-node check.
+    live: HashSet<(u32, u64)>,
     pub refused: Refused,
+    /// Slices dropped from a full per-actor queue (oldest first).
+    pub dropped: u64,
     /// Env-step statistics summed over every actor incarnation seen (monotone).
     pub totals: Stats,
     /// Policy versions of the slices in the last batch, for the policy-lag metric.
@@ -84,64 +116,89 @@ pub struct Batcher {
 }
 
 impl Batcher {
-    pub fn new(layout: SliceLayout, max_actors: usize, slices_per_actor: usize) -> Self {
+    pub fn new(config: &Config) -> Self {
+        let t = &config.transport;
         Batcher {
-            layout,
-            slices_per_actor,
-            slots: vec![ActorSlot::default(); max_actors],
+            layout: SliceLayout::new(config),
+            limits: SliceLimits::new(config),
+            slices_per_actor: config.slices_per_actor(),
+            max_queue: t.max_queued_contributions.max(1) * config.slices_per_actor(),
+            takeover: Duration::from_millis(t.takeover_ms),
+            slots: vec![ActorSlot::default(); t.max_actors],
             cursor: 0,
+            live: HashSet::new(),
             refused: Refused::default(),
+            dropped: 0,
             totals: Stats::default(),
             last_versions: Vec::new(),
         }
     }
 
-    /// Check and queue one received slice; a refused slice is counted and dropped.
-    pub fn accept(&mut self, header: &SliceHeader, payload: &[u8]) -> Result<(), SliceError> {
-        let slice = match HistorySlice::decode(header, payload, &self.layout, self.slots.len()) {
-            Ok(slice) => slice,
-            Err(e) => {
-                match e {
-                    SliceError::FormatVersion { .. } => self.refused.format_version += 1,
-                    SliceError::Length { .. } => self.refused.length += 1,
-                    SliceError::NonFinite { .. } => self.refused.non_finite += 1,
-                    SliceError::ActorId { .. } => self.refused.actor_id += 1,
-                }
-                return Err(e);
-            }
-        };
-        let slot = &mut self.slots[header.actor_id as usize];
-        if slot.incarnation != header.incarnation {
-            // A restarted actor: its predecessor's queued slices are still valid training data,
-            // but its counters start again from zero.
-            slot.incarnation = header.incarnation;
-            slot.done = 0;
-            slot.taking = (0, 0);
-            slot.stats = Stats::default();
-            slot.counted = Stats::default();
+    /// The actor processes now alive on this machine (`Transport::live_actors`).
+    pub fn set_live_actors(&mut self, live: impl IntoIterator<Item = (u32, u64)>) {
+        self.live = live.into_iter().collect();
+        for (id, slot) in self.slots.iter_mut().enumerate() {
+            slot.local |= self.live.contains(&(id as u32, slot.incarnation));
         }
+    }
+
+    /// Check and queue one received slice; a refused slice is counted by reason and dropped.
+    pub fn accept(&mut self, header: &SliceHeader, payload: &[u8]) -> Result<Accepted, SliceError> {
+        let result = self.check_and_queue(header, payload, Instant::now());
+        if let Err(e) = &result {
+            self.refused.count(e);
+        }
+        result
+    }
+
+    fn check_and_queue(&mut self, header: &SliceHeader, payload: &[u8], now: Instant) -> Result<Accepted, SliceError> {
+        let slice = HistorySlice::decode(header, payload, &self.layout, self.slots.len())?;
+        slice.check_values(&self.limits)?;
+        let id = header.actor_id;
+        let (takeover, limits) = (self.takeover, self.limits);
+        // The old incarnation is gone once the dead-node check no longer lists its process, or
+        // (a remote actor, or a process that hangs) once it has been silent for `takeover_ms`.
+        let old_alive = |slot: &ActorSlot, live: &HashSet<(u32, u64)>| {
+            let silent = slot.last.is_none_or(|(_, at)| now.duration_since(at) >= takeover);
+            let process_gone = slot.local && !live.contains(&(id, slot.incarnation));
+            !silent && !process_gone
+        };
+        let slot = &mut self.slots[id as usize];
         let stats = Stats::from_header(header);
+        let joined = slot.incarnation != header.incarnation;
+        if joined {
+            if slot.incarnation != 0 && old_alive(slot, &self.live) {
+                return Err(SliceError::Takeover { actor: id });
+            }
+            // A restarted actor: its predecessor's queued slices are still valid training data,
+            // but its counters start again. One first seen past its first contribution was running
+            // before this learner: its earlier steps were counted by the previous learner (they
+            // are in the checkpoint) or never reached one, so counting starts from here.
+            *slot = ActorSlot {
+                incarnation: header.incarnation,
+                local: self.live.contains(&(id, header.incarnation)),
+                queue: std::mem::take(&mut slot.queue),
+                counted: if header.contribution == 0 { Stats::default() } else { stats },
+                ..ActorSlot::default()
+            };
+        } else if let Some((last, at)) = slot.last {
+            check_progress(&last, header, now.duration_since(at), &limits)?;
+        }
         let delta = stats.minus(&slot.counted);
         self.totals.add(&delta);
         slot.counted = stats;
-        slot.stats = stats;
+        slot.last = Some((*header, now));
         slot.queue.push_back(slice);
-        Ok(())
-    }
-
-    /// True if this header comes from an actor process the batcher has not seen before.
-    pub fn is_new_incarnation(&self, header: &SliceHeader) -> bool {
-        self.slots.get(header.actor_id as usize).is_some_and(|s| s.incarnation != header.incarnation)
+        while slot.queue.len() > self.max_queue {
+            slot.queue.pop_front();
+            self.dropped = self.dropped.saturating_add(1);
+        }
+        Ok(if joined { Accepted::Joined } else { Accepted::Queued })
     }
 
     /// Slices queued over all actors.
     pub fn queued(&self) -> usize {
         self.slots.iter().map(|s| s.queue.len()).sum()
-    }
-
-    /// Actors with queued slices.
-    pub fn actors_with_data(&self) -> usize {
-        self.slots.iter().filter(|s| !s.queue.is_empty()).count()
     }
 
     /// Take `batch_size` slices, round-robin over the actors that have any, starting where the last
@@ -160,7 +217,7 @@ impl Batcher {
                     slot.taking = if c == slot.taking.0 { (c, slot.taking.1 + 1) } else { (c, 1) };
                     slot.done = slot.done.max(c);
                     if slot.taking.1 >= self.slices_per_actor {
-                        slot.done = slot.done.max(c + 1);
+                        slot.done = slot.done.max(c.saturating_add(1));
                     }
                 }
                 out.push(slice);
@@ -179,6 +236,27 @@ impl Batcher {
     }
 }
 
+/// One incarnation's counters between two of its slices: never backwards, one set of counts per
+/// contribution, and no faster than an actor can step in the time between them.
+fn check_progress(last: &SliceHeader, new: &SliceHeader, elapsed: Duration, limits: &SliceLimits) -> Result<(), SliceError> {
+    let bad = |detail: &'static str| Err(SliceError::Counters { detail });
+    let (a, b) = (Stats::from_header(last), Stats::from_header(new));
+    if new.contribution < last.contribution {
+        return bad("contribution number moved backwards");
+    }
+    if b.env_steps < a.env_steps || b.play_steps < a.play_steps || b.play2_steps < a.play2_steps || b.distance_sum < a.distance_sum {
+        return bad("counters moved backwards");
+    }
+    if new.contribution == last.contribution && b != a {
+        return bad("one contribution with two sets of counters");
+    }
+    let allowed = limits.startup_steps as f64 + elapsed.as_secs_f64() * MAX_ENV_STEPS_PER_S;
+    if (b.env_steps - a.env_steps) as f64 > allowed {
+        return bad("env steps grew faster than an actor can step");
+    }
+    Ok(())
+}
+
 /// Stack slices into the model's batch tensors on `device`.
 pub fn to_batch(slices: &[HistorySlice], layout: &SliceLayout, image: (i64, i64), device: Device) -> Batch {
     let b = slices.len() as i64;
@@ -195,115 +273,4 @@ pub fn to_batch(slices: &[HistorySlice], layout: &SliceLayout, image: (i64, i64)
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use shared::GroundTruth;
-
-    fn layout() -> SliceLayout {
-        SliceLayout { frame_bytes: 4 * 4 * 3, action_dim: 8, horizon: 2 }
-    }
-
-    fn payload(actor: u32, incarnation: u64, steps: u64) -> (SliceHeader, Vec<u8>) {
-        contribution_payload(actor, incarnation, steps, 0)
-    }
-
-    fn contribution_payload(actor: u32, incarnation: u64, steps: u64, contribution: u64) -> (SliceHeader, Vec<u8>) {
-        let l = layout();
-        let s = HistorySlice {
-            header: SliceHeader { actor_id: actor, incarnation, env_steps: steps, play_steps: steps / 2, contribution, ..l.header() },
-            actions: vec![0.5; 16],
-            masked_actions: vec![0.0; 16],
-            losses: vec![0.1, 0.2],
-            truth: [GroundTruth::default(); 3],
-            frames: vec![7; l.frames_len()],
-        };
-        let mut buf = vec![0; l.payload_len()];
-        s.encode_into(&l, &mut buf);
-        (s.header, buf)
-    }
-
-    #[test]
-    fn batches_take_evenly_from_the_actors_with_data() {
-        let mut b = Batcher::new(layout(), 8, 2);
-        for actor in [0, 3, 5] {
-            for _ in 0..4 {
-                let (h, p) = payload(actor, 1, 10);
-                b.accept(&h, &p).unwrap();
-            }
-        }
-        let batch = b.take(6).unwrap();
-        let mut per_actor = [0; 8];
-        batch.iter().for_each(|s| per_actor[s.header.actor_id as usize] += 1);
-        assert_eq!(per_actor, [2, 0, 0, 2, 0, 2, 0, 0]);
-        assert!(b.take(7).is_none(), "only 6 slices are left");
-    }
-
-    #[test]
-    fn malformed_slices_are_refused_and_counted() {
-        let mut b = Batcher::new(layout(), 8, 2);
-        let (mut h, p) = payload(1, 1, 10);
-        h.format_version = 99;
-        assert!(b.accept(&h, &p).is_err());
-        let (h, p) = payload(1, 1, 10);
-        assert!(b.accept(&h, &p[1..]).is_err());
-        let (h, mut p) = payload(1, 1, 10);
-        p[0..4].copy_from_slice(&f32::NAN.to_ne_bytes());
-        assert!(b.accept(&h, &p).is_err());
-        let (h, p) = payload(9, 1, 10);
-        assert!(b.accept(&h, &p).is_err());
-        assert_eq!(b.refused, Refused { format_version: 1, length: 1, non_finite: 1, actor_id: 1 });
-        assert_eq!(b.queued(), 0, "nothing malformed is queued");
-    }
-
-    #[test]
-    fn credits_and_statistics_follow_incarnations() {
-        let mut b = Batcher::new(layout(), 4, 2);
-        for (steps, contribution) in [(3, 0), (6, 0), (9, 1), (12, 1)] {
-            let (h, p) = contribution_payload(2, 7, steps, contribution);
-            b.accept(&h, &p).unwrap();
-        }
-        b.take(4).unwrap();
-        assert_eq!(&b.credits()[4..6], &[7, 2], "4 slices = 2 contributions consumed");
-        assert_eq!(b.totals.env_steps, 12);
-        // The actor restarts: counters start again, totals keep growing.
-        let (h, p) = payload(2, 8, 3);
-        b.accept(&h, &p).unwrap();
-        assert_eq!(&b.credits()[4..6], &[8, 0]);
-        assert_eq!(b.totals.env_steps, 15);
-        assert_eq!(b.totals.play_steps, 6 + 1);
-    }
-
-    #[test]
-    fn a_contribution_lost_in_transit_is_skipped_once_a_later_one_is_consumed() {
-        // 2 slices per contribution; contribution 1 never arrives (a bridge died with it).
-        let mut b = Batcher::new(layout(), 4, 2);
-        for c in [0, 0, 2] {
-            let (h, p) = contribution_payload(1, 5, 1, c);
-            b.accept(&h, &p).unwrap();
-        }
-        b.take(2).unwrap();
-        assert_eq!(&b.credits()[2..4], &[5, 1], "contribution 0 done");
-        b.take(1).unwrap();
-        assert_eq!(&b.credits()[2..4], &[5, 2], "half of 2 taken: 0 and the lost 1 are done, 2 is not");
-        let (h, p) = contribution_payload(1, 5, 1, 2);
-        b.accept(&h, &p).unwrap();
-        b.take(1).unwrap();
-        assert_eq!(&b.credits()[2..4], &[5, 3], "all of 2 taken");
-    }
-
-    #[test]
-    fn a_batch_has_the_models_shapes() {
-        let mut b = Batcher::new(layout(), 4, 2);
-        for a in 0..4 {
-            let (h, p) = payload(a, 1, 1);
-            b.accept(&h, &p).unwrap();
-        }
-        let slices = b.take(4).unwrap();
-        let batch = to_batch(&slices, &layout(), (4, 4), Device::Cpu);
-        assert_eq!(batch.frames.size(), vec![4, 3, 4, 4, 3]);
-        assert_eq!(batch.actions.size(), vec![4, 2, 8]);
-        assert_eq!(batch.masked_actions.size(), vec![4, 2, 8]);
-        assert_eq!(batch.losses.size(), vec![4, 2]);
-        assert_eq!(batch.losses.double_value(&[0, 1]), f64::from(0.2f32));
-    }
-}
+mod tests;

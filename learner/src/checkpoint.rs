@@ -3,6 +3,7 @@
 //! previous checkpoint intact. A checksum guards against a truncated or damaged file; `newest`
 //! skips such a file and falls back to the one before.
 
+use std::collections::BTreeMap;
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -14,7 +15,8 @@ use crate::tfevents::crc32c;
 const MAGIC: &[u8; 8] = b"PLAYCKPT";
 const FORMAT: u32 = 1;
 
-/// Counters that survive a restart.
+/// Counters that survive a restart. Fields added after the first checkpoints were written have
+/// serde defaults, so every checkpoint written so far still loads.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
     pub policy_version: u64,
@@ -23,9 +25,31 @@ pub struct Counters {
     pub play2_steps: u64,
     pub distance_sum: f64,
     pub slices_trained: u64,
+    /// Slices refused, all reasons together.
     pub slices_refused: u64,
     pub variant: String,
     pub profile: String,
+    /// Slices refused by reason (`shared::wire::SliceError::REASONS`).
+    #[serde(default)]
+    pub refused: BTreeMap<String, u64>,
+    /// Slices dropped from full per-actor queues.
+    #[serde(default)]
+    pub slices_dropped: u64,
+    /// Updates skipped because their loss or gradients were not finite.
+    #[serde(default)]
+    pub updates_skipped: u64,
+    /// Seconds of training before this checkpoint (summed over resumes), so `wall_s` continues.
+    #[serde(default)]
+    pub wall_s: f64,
+}
+
+impl Counters {
+    /// JSON has no infinity or NaN (serde_json writes `null`, which then fails to load): such a
+    /// value can only come from a bug, and must not cost the checkpoint. Clamped to the finite range.
+    fn finite(&self) -> Counters {
+        let clamp = |v: f64| if v.is_nan() { 0.0 } else { v.clamp(f64::MIN, f64::MAX) };
+        Counters { distance_sum: clamp(self.distance_sum), wall_s: clamp(self.wall_s), ..self.clone() }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -52,7 +76,14 @@ pub fn version_of(path: &Path) -> Option<u64> {
 /// Write a checkpoint atomically into `dir`, keeping the newest `keep` (0: all); returns its path.
 pub fn save(dir: &Path, counters: &Counters, state: &[u8], keep: usize) -> Result<PathBuf, CheckpointError> {
     fs::create_dir_all(dir).map_err(io(dir))?;
+    let counters = &counters.finite();
     let meta = serde_json::to_vec(counters).expect("counters serialise");
+    // Every checkpoint written must load again: check the metadata reads back before writing.
+    let back: Result<Counters, _> = serde_json::from_slice(&meta);
+    if back.as_ref().ok() != Some(counters) {
+        let reason = format!("its counters would not read back: {back:?}");
+        return Err(CheckpointError::Invalid { path: dir.join(file_name(counters.policy_version)), reason });
+    }
     let mut bytes = Vec::with_capacity(32 + meta.len() + state.len());
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&FORMAT.to_le_bytes());
@@ -175,6 +206,39 @@ mod tests {
         bytes[40] ^= 1;
         fs::write(&p4, bytes).unwrap();
         assert!(matches!(load(&p4), Err(CheckpointError::Invalid { .. })));
+    }
+
+    #[test]
+    fn extreme_counters_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let extreme = Counters {
+            policy_version: u64::MAX,
+            env_steps: u64::MAX,
+            play_steps: u64::MAX,
+            play2_steps: u64::MAX,
+            distance_sum: f64::MAX,
+            slices_trained: u64::MAX,
+            slices_refused: u64::MAX,
+            refused: BTreeMap::from([("counters".to_string(), u64::MAX)]),
+            slices_dropped: u64::MAX,
+            updates_skipped: u64::MAX,
+            wall_s: f64::MIN_POSITIVE,
+            ..counters(1)
+        };
+        let path = save(dir.path(), &extreme, b"s", 0).unwrap();
+        assert_eq!(load(&path).unwrap().0, extreme);
+        // Non-finite values (the sum of two slices' distances overflowed, once) are clamped.
+        let inf = Counters { policy_version: 2, distance_sum: f64::INFINITY, wall_s: f64::NAN, ..counters(2) };
+        let (back, _) = load(&save(dir.path(), &inf, b"s", 0).unwrap()).unwrap();
+        assert_eq!((back.distance_sum, back.wall_s), (f64::MAX, 0.0));
+    }
+
+    #[test]
+    fn a_checkpoint_of_the_first_format_still_loads() {
+        // Counters as checkpoints held them before refusals by reason, drops, skips and wall_s.
+        let old = br#"{"policy_version":7,"env_steps":336,"play_steps":3,"play2_steps":0,"distance_sum":840.5,"slices_trained":224,"slices_refused":2,"variant":"ID-SP","profile":"cpu"}"#;
+        let c: Counters = serde_json::from_slice(old).unwrap();
+        assert_eq!((c.policy_version, c.slices_refused, c.wall_s, c.refused.len()), (7, 2, 0.0, 0));
     }
 
     #[test]

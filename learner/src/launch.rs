@@ -1,17 +1,21 @@
 //! `learner launch`: the supervisor behind `./launch.sh`. It starts one learner and N actors, each
 //! its own process, shows a one-line live status, restarts an actor that dies (and the learner, with
-//! `--resume`), and on Ctrl-C or SIGTERM stops every child, reaps it, and cleans up what iceoryx2
-//! left behind — so no process or shared-memory segment outlives the run.
+//! `--resume`) unless it keeps dying at once, and on Ctrl-C or SIGTERM stops every child, reaps it,
+//! and cleans up what iceoryx2 left behind — so no process or shared-memory segment outlives the
+//! run. Children also die with a launcher that is killed outright (see `process`).
+
+mod process;
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
-use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use shared::{Config, ConfigArgs};
-use tokio::process::{Child, Command};
 use tokio::signal::unix::{signal, SignalKind};
+
+use crate::run_dir::{self, RunDirError, Start};
+use process::{Proc, GIVE_UP_AFTER, QUICK_DEATH};
 
 /// Options of `learner launch`.
 #[derive(Debug, Clone, clap::Args)]
@@ -21,9 +25,14 @@ pub struct LaunchArgs {
     /// Run directory (default: runs/<profile>-<variant>).
     #[arg(long, value_name = "DIR")]
     pub run_dir: Option<PathBuf>,
-    /// Continue from the newest checkpoint in the run directory.
+    /// Continue from the newest checkpoint in the run directory. Needed, like --fresh, to start in
+    /// a directory that already holds a run; the config must match the run's (see run_dir).
     #[arg(long)]
     pub resume: bool,
+    /// Start over in a run directory that already holds a run: move it aside to
+    /// DIR.replaced-<UTC time> (nothing is deleted), then train from scratch.
+    #[arg(long, conflicts_with = "resume")]
+    pub fresh: bool,
     /// Actor processes on this host (default: training.actors, every actor of the run).
     #[arg(long, value_name = "N")]
     pub local_actors: Option<usize>,
@@ -52,64 +61,20 @@ impl LaunchArgs {
     }
 }
 
-/// One supervised process.
-struct Proc {
-    name: String,
-    args: Vec<String>,
-    log: PathBuf,
-    child: Option<Child>,
-    restarts: u32,
-    /// Deaths within 30 s of a start in a row: a crash loop, not bad luck.
-    quick_deaths: u32,
-    last_start: Instant,
-}
-
-impl Proc {
-    fn spawn(&mut self, exe: &Path) -> Result<()> {
-        let log = std::fs::OpenOptions::new().create(true).append(true).open(&self.log)
-            .with_context(|| format!("opening {}", self.log.display()))?;
-        let child = Command::new(exe)
-            .args(&self.args)
-            .stdin(Stdio::null())
-            .stdout(log.try_clone()?)
-            .stderr(log)
-            .kill_on_drop(true)
-            .spawn()
-            .with_context(|| format!("starting {} ({})", self.name, exe.display()))?;
-        self.child = Some(child);
-        self.last_start = Instant::now();
-        Ok(())
-    }
-
-    fn pid(&self) -> Option<i32> {
-        self.child.as_ref().and_then(|c| c.id()).map(|p| p as i32)
-    }
-
-    fn signal(&self, sig: i32) {
-        if let Some(pid) = self.pid() {
-            // SAFETY: kill(2) on a child we spawned and have not reaped; at worst it fails with ESRCH.
-            unsafe {
-                libc::kill(pid, sig);
-            }
-        }
-    }
-
-    /// Reap the child if it exited (iceoryx2 treats an unreaped child as alive; crates.md pitfall 7).
-    fn exited(&mut self) -> Option<std::process::ExitStatus> {
-        let status = self.child.as_mut()?.try_wait().ok()??;
-        self.child = None;
-        Some(status)
-    }
-}
-
 pub fn launch(args: &LaunchArgs) -> Result<()> {
     let config = args.config.load()?;
+    // `--listen E` / `--connect E` replace the config's endpoints for the bridge: hold them to the
+    // config's network rules (a listener off loopback needs TLS or user/password) before anything
+    // is written or started, with the exit code of a bad config.
+    if let Some((role, endpoints)) = args.bridge(&config) {
+        let mut opened = config.clone();
+        if role == "learner" { opened.network.listen = endpoints } else { opened.network.connect = endpoints }
+        shared::config::validate(&opened)?;
+    }
     let run_dir = args.run_dir.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/{}-{}", config.profile, config.model.variant.name().to_lowercase()))
     });
-    let resolved = config.write_resolved(&run_dir)?;
     let logs = run_dir.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
     let local = args.local_actors.unwrap_or(config.training.actors);
     // Ids beyond the run's total would overlap another host's range (or exceed the services).
     anyhow::ensure!(
@@ -120,12 +85,21 @@ pub fn launch(args: &LaunchArgs) -> Result<()> {
     );
     anyhow::ensure!(local > 0 || args.listen.is_some(), "no actors to start: --local-actors 0 needs --listen (a learner host)");
     anyhow::ensure!(args.connect.is_empty() || args.listen.is_none(), "--connect (an actor host) and --listen (the learner host) exclude each other");
+    // Before anything is written: a refused start leaves the directory as it was. With --fresh the
+    // old run is moved aside here and the learner starts with neither flag in the emptied directory.
+    if let Some(aside) = run_dir::prepare(&run_dir, &config, Start::from_flags(args.resume, args.fresh)).map_err(RunDirError::into_anyhow)? {
+        eprintln!("playroom: moved the old run in {} aside to {}", run_dir.display(), aside.display());
+    }
+    let resolved = config.write_resolved(&run_dir)?;
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
     let plan = Plan {
         learner: args.connect.is_empty(),
         actor_ids: (args.first_actor..args.first_actor + local).collect(),
         bridge: args.bridge(&config),
         resume: args.resume,
     };
+    // current_thread on the main thread, and it must stay so: children get their parent-death signal
+    // when the thread that spawned them exits (process.rs), and the main thread lives as long as we do.
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(supervise(&config, &run_dir, &resolved, &logs, &plan))
 }
@@ -151,8 +125,7 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     let actor_exe = sibling("actor")?;
     let bridge_exe = if plan.bridge.is_some() { Some(sibling("bridge")?) } else { None };
     let cfg = resolved.display().to_string();
-    let now = Instant::now();
-    let proc = |name: String, args: Vec<String>| Proc { log: logs.join(format!("{name}.log")), name, args, child: None, restarts: 0, quick_deaths: 0, last_start: now };
+    let proc = |name: String, args: Vec<String>| Proc::new(name.clone(), args, logs.join(format!("{name}.log")));
     let mut learner = plan.learner.then(|| {
         let mut args = vec!["run".into(), "--config".into(), cfg.clone(), "--run-dir".into(), run_dir.display().to_string()];
         if plan.resume {
@@ -197,7 +170,7 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     let tty = std::io::stderr().is_terminal();
     let mut last_plain = Instant::now();
-    let outcome: Result<()> = loop {
+    let outcome: Result<()> = 'run: loop {
         tokio::select! {
             _ = sigterm.recv() => break Ok(()),
             _ = sigint.recv() => break Ok(()),
@@ -225,16 +198,30 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
         {
             break Err(e);
         }
-        for a in &mut actors {
+        for a in actors.iter_mut().filter(|a| !a.given_up) {
             if let Some(status) = a.exited() {
-                a.restarts += 1;
-                tracing::warn!(actor = %a.name, %status, restarts = a.restarts, "an actor died; restarting it");
-                // A crash loop should not spin: wait a little before restarting a fast-failing actor.
-                if a.last_start.elapsed() < Duration::from_secs(2) {
-                    tokio::time::sleep(Duration::from_secs(1)).await;
+                if a.keeps_dying() {
+                    // Restarting it for ever would hide the cause and spin; the others train on.
+                    a.given_up = true;
+                    eprintln!(
+                        "\nplayroom: gave up on {}: it died {GIVE_UP_AFTER} times in a row within {} s of starting, \
+                         the last time with {status}; see {}",
+                        a.name, QUICK_DEATH.as_secs(), a.log.display()
+                    );
+                    continue;
                 }
-                a.spawn(&actor_exe)?;
+                tracing::warn!(actor = %a.name, %status, restarts = a.restarts + 1, "an actor died; restarting it");
+                if let Err(e) = a.restart(&actor_exe).await {
+                    break 'run Err(e);
+                }
             }
+        }
+        if !actors.is_empty() && actors.iter().all(|a| a.given_up) {
+            break Err(anyhow::anyhow!(
+                "every actor of this host kept dying right after it started (see the lines above and the \
+                 actor logs in {}), so the run was stopped",
+                logs.display()
+            ));
         }
         let alive = actors.iter().filter(|a| a.child.is_some()).count();
         let restarts: u32 = actors.iter().map(|a| a.restarts).sum();
@@ -260,18 +247,17 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     outcome
 }
 
-/// Restart the learner or the bridge after it died; give up on one that keeps dying at once.
+/// Restart the learner or the bridge after it died; give up on one that keeps dying at once (the
+/// run cannot go on without it).
 async fn restart(p: &mut Proc, exe: &Path, status: std::process::ExitStatus) -> Result<()> {
-    p.restarts += 1;
-    p.quick_deaths = if p.last_start.elapsed() < Duration::from_secs(30) { p.quick_deaths + 1 } else { 0 };
-    tracing::warn!(process = %p.name, %status, restarts = p.restarts, "died; restarting it");
-    if p.quick_deaths > 5 {
-        anyhow::bail!("the {} keeps dying; see {}", p.name, p.log.display());
+    if p.keeps_dying() {
+        anyhow::bail!(
+            "the {} keeps dying ({GIVE_UP_AFTER} times in a row within {} s of starting, the last time with {status}); see {}",
+            p.name, QUICK_DEATH.as_secs(), p.log.display()
+        );
     }
-    if p.last_start.elapsed() < Duration::from_secs(2) {
-        tokio::time::sleep(Duration::from_secs(1)).await;
-    }
-    p.spawn(exe)
+    tracing::warn!(process = %p.name, %status, restarts = p.restarts + 1, "died; restarting it");
+    p.restart(exe).await
 }
 
 fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> String {

@@ -3,11 +3,13 @@
 //! ```text
 //! broadcast the current weights
 //! loop (woken by actors' events, never busy-polling):
-//!     receive slices; refuse and count malformed ones
+//!     receive slices; refuse and count malformed or implausible ones, by reason
 //!     while a batch of batch_size can be taken evenly from the live actors:
-//!         L_ID (+ L_LF) and L_Λ, clip, Adam; policy_version += 1
-//!         broadcast weights, publish credits, log metrics, checkpoint every M updates
-//!     every dead_node_check_ms: clean up dead actor nodes
+//!         L_ID (+ L_LF) and L_Λ; skip the update if a loss or gradient is not finite
+//!         clip, Adam; policy_version += 1
+//!         broadcast weights (only finite ones), publish credits, log metrics
+//!         checkpoint every M updates or S seconds
+//!     every dead_node_check_ms: clean up dead actor nodes, note which actors are alive
 //! ```
 
 use std::path::PathBuf;
@@ -19,16 +21,16 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use rand::RngCore;
-use shared::model::{Trainer, TrainLosses};
+use shared::model::{SkippedUpdate, Trainer, TrainLosses};
 use shared::transport::{HistorySubscriber, ProgressPublisher, Svc, Transport, WeightsPublisher};
-use shared::wire::{ProgressHeader, SliceLayout, FORMAT_VERSION};
+use shared::wire::{ProgressHeader, SliceError, SliceLayout, FORMAT_VERSION};
 use shared::Config;
 
-use crate::batcher::{to_batch, Batcher, Stats};
+use crate::batcher::{to_batch, Accepted, Batcher, Refused, Stats};
 use crate::calibrate::LossLog;
 use crate::checkpoint::{self, Counters};
 use crate::metrics::{Metrics, Row};
-use crate::validation::Validator;
+use crate::validation::{self, Validator};
 
 /// Models, optimiser and counters: what a checkpoint holds.
 pub struct LearnerState {
@@ -61,20 +63,64 @@ pub struct Learner {
     layout: SliceLayout,
     incarnation: u64,
     started: Instant,
+    /// Seconds trained before this process started (from the checkpoint), so wall_s continues.
+    wall_before: f64,
     last_row: (Instant, u64, Stats),
+    /// The last row written, to supersede it when counts move after the last update.
+    last_logged: Option<Row>,
+    last_checkpoint: Instant,
     idle: Duration,
     last_status: Instant,
     actors_alive: usize,
-    /// Slices refused before a resume (the batcher counts this process's only).
-    refused_before: u64,
+    /// Refusals before this process (the batcher counts this process's only): by reason, and the
+    /// total of checkpoints written before refusals were counted by reason.
+    refused_before: Refused,
+    refused_unattributed: u64,
+    /// Drops before this process.
+    dropped_before: u64,
     /// `evaluation.record_losses`: per-slice losses for `learner calibrate`.
     loss_log: Option<LossLog>,
     /// The ID validation sets, when `evaluation.dataset_dir` holds them.
     validator: Option<Validator>,
 }
 
+/// With `--resume`: the newest checkpoint in `dir` that loads into `trainer` (weights, Adam state,
+/// all finite), falling back to older ones. None if `dir` holds no checkpoint; an error if it holds
+/// some and none loads — a resume never silently starts over a run that has checkpoints.
+fn resume_from(dir: &std::path::Path, trainer: &mut Trainer, variant: &str) -> Result<Option<Counters>> {
+    let files = checkpoint::list(dir);
+    let mut failures = Vec::new();
+    for path in &files {
+        let loaded = checkpoint::load(path).map_err(anyhow::Error::from).and_then(|(c, state)| {
+            anyhow::ensure!(c.variant == variant, "it is of variant {}, but the config trains {variant}", c.variant);
+            trainer.load_state(&state)?;
+            Ok(c)
+        });
+        match loaded {
+            Ok(c) => {
+                tracing::info!(checkpoint = %path.display(), policy_version = c.policy_version, "resumed");
+                return Ok(Some(c));
+            }
+            Err(e) => {
+                tracing::warn!(checkpoint = %path.display(), "checkpoint does not load, trying the one before: {e:#}");
+                failures.push(format!("{}: {e:#}", path.display()));
+            }
+        }
+    }
+    anyhow::ensure!(
+        files.is_empty(),
+        "--resume: none of the {} checkpoints in {} loads, so the run cannot continue; refusing to start          over it. Move the run aside or start over with --fresh. Why each failed:\n  {}",
+        files.len(),
+        dir.display(),
+        failures.join("\n  ")
+    );
+    tracing::info!(dir = %dir.display(), "--resume: no checkpoint yet; starting at update 0");
+    Ok(None)
+}
+
 impl Learner {
-    /// Build the learner; with `resume`, continue from the newest valid checkpoint in the run directory.
+    /// Build the learner; with `resume`, continue from the newest checkpoint in the run directory
+    /// that loads.
     pub fn new(config: Config, run_dir: PathBuf, resume: bool) -> Result<Learner> {
         shared::model::init_torch(config.training.threads);
         tch::manual_seed(config.training.seed as i64);
@@ -85,23 +131,8 @@ impl Learner {
             profile: config.profile.clone(),
             ..Counters::default()
         };
-        let ckpt_dir = run_dir.join("checkpoints");
-        if resume {
-            match checkpoint::newest(&ckpt_dir) {
-                Some((path, c, state)) => {
-                    anyhow::ensure!(
-                        c.variant == counters.variant,
-                        "checkpoint {} is of variant {}, but the config trains {}",
-                        path.display(),
-                        c.variant,
-                        counters.variant
-                    );
-                    trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
-                    tracing::info!(checkpoint = %path.display(), policy_version = c.policy_version, "resumed");
-                    counters = c;
-                }
-                None => tracing::warn!(dir = %ckpt_dir.display(), "--resume: no checkpoint found; starting fresh"),
-            }
+        if resume && let Some(c) = resume_from(&run_dir.join("checkpoints"), &mut trainer, &counters.variant)? {
+            counters = c;
         }
         let transport = Transport::open(&config, "learner").context("opening iceoryx2 services")?;
         let weights_len = trainer.models.weights_to_bytes().len();
@@ -112,8 +143,12 @@ impl Learner {
             progress_notifier: transport.progress_notifier()?,
         };
         let layout = SliceLayout::new(&config);
-        let batcher = Batcher::new(layout, config.transport.max_actors, config.slices_per_actor());
-        let metrics = Metrics::open(&run_dir).context("opening metrics")?;
+        let batcher = Batcher::new(&config);
+        // The updates past the checkpoint are trained again: their rows go.
+        let (metrics, last_wall_s) = Metrics::open(&run_dir, counters.policy_version).context("opening metrics")?;
+        validation::keep_rows_through(&run_dir, counters.policy_version).context("trimming validation.csv")?;
+        // Checkpoints from before wall_s was kept: the clock continues from the metrics instead.
+        let wall_before = if counters.wall_s > 0.0 { counters.wall_s } else { last_wall_s.unwrap_or(0.0) };
         let validator = Validator::load_or_warn(std::path::Path::new(&config.evaluation.dataset_dir), &run_dir);
         let loss_log = config.evaluation.record_losses.then(|| LossLog::open(&run_dir)).transpose().context("opening losses.csv")?;
         let now = Instant::now();
@@ -123,7 +158,9 @@ impl Learner {
             play2_steps: counters.play2_steps,
             distance_sum: counters.distance_sum,
         };
-        let refused_before = counters.slices_refused;
+        let refused_before = Refused(std::array::from_fn(|i| counters.refused.get(SliceError::REASONS[i]).copied().unwrap_or(0)));
+        let refused_unattributed = counters.slices_refused.saturating_sub(refused_before.total());
+        let dropped_before = counters.slices_dropped;
         let mut learner = Learner {
             incarnation: rand::rng().next_u64() | 1,
             last_row: (now, counters.policy_version, totals),
@@ -136,10 +173,15 @@ impl Learner {
             metrics,
             layout,
             started: now,
+            wall_before,
+            last_logged: None,
+            last_checkpoint: now,
             idle: Duration::ZERO,
             last_status: now,
             actors_alive: 0,
             refused_before,
+            refused_unattributed,
+            dropped_before,
             loss_log,
             validator,
         };
@@ -190,6 +232,12 @@ impl Learner {
             }
         };
         self.checkpoint()?;
+        // Refusals and drops counted after the last update reach its row, not a second one.
+        if let Some(last) = self.last_logged.take() {
+            let row = self.counted_row(last);
+            self.metrics.supersede_last(&row)?;
+            self.metrics.status(&row)?;
+        }
         self.metrics.flush()?;
         tracing::info!(policy_version = self.policy_version(), ?stop, "learner stopped");
         Ok(stop)
@@ -203,27 +251,33 @@ impl Learner {
             tracing::info!(cleaned, "removed the resources of dead processes");
         }
         self.actors_alive = self.transport.alive_nodes("actor-").len();
+        self.batcher.set_live_actors(self.transport.live_actors());
     }
 
     /// Move every received slice into the batcher (or refuse it).
     fn receive(&mut self) -> Result<()> {
         while let Some(sample) = self.ports.subscriber.receive().context("receiving slices")? {
             let header = sample.user_header();
-            if self.batcher.is_new_incarnation(header) && header.format_version == FORMAT_VERSION {
-                tracing::info!(
-                    actor = header.actor_id,
-                    slice_policy_version = header.policy_version,
-                    policy_version = self.policy_version(),
-                    "actor joined"
-                );
-            }
-            if let Err(e) = self.batcher.accept(sample.user_header(), sample.payload()) {
-                let refused = self.batcher.refused.total();
-                if refused.is_power_of_two() {
-                    tracing::warn!(refused, actor = sample.user_header().actor_id, "refused a slice: {e}");
+            match self.batcher.accept(header, sample.payload()) {
+                Ok(accepted) => {
+                    if accepted == Accepted::Joined {
+                        tracing::info!(
+                            actor = header.actor_id,
+                            slice_policy_version = header.policy_version,
+                            policy_version = self.policy_version(),
+                            "actor joined"
+                        );
+                    }
+                    if let Some(log) = &mut self.loss_log {
+                        log.record(header, sample.payload(), &self.layout).context("writing losses.csv")?;
+                    }
                 }
-            } else if let Some(log) = &mut self.loss_log {
-                log.record(sample.user_header(), sample.payload(), &self.layout).context("writing losses.csv")?;
+                Err(e) => {
+                    let refused = self.batcher.refused.total();
+                    if refused.is_power_of_two() {
+                        tracing::warn!(refused, actor = header.actor_id, reason = SliceError::REASONS[e.reason()], "refused a slice: {e}");
+                    }
+                }
             }
         }
         Ok(())
@@ -235,10 +289,17 @@ impl Learner {
         let device = self.state.trainer.models.device();
         while let Some(slices) = self.batcher.take(self.config.training.batch_size) {
             let batch = to_batch(&slices, &self.layout, image, device);
-            let losses = self.state.trainer.train_step(&batch);
+            let losses = match self.state.trainer.train_step(&batch) {
+                Ok(losses) => losses,
+                Err(skipped) => {
+                    self.skipped(skipped);
+                    self.publish_progress()?;
+                    continue;
+                }
+            };
             let c = &mut self.state.counters;
             c.policy_version += 1;
-            c.slices_trained += slices.len() as u64;
+            c.slices_trained = c.slices_trained.saturating_add(slices.len() as u64);
             let version = c.policy_version;
             if version % self.config.training.broadcast_every == 0 {
                 self.broadcast()?;
@@ -248,7 +309,9 @@ impl Learner {
             if let Some(validator) = self.validator.as_ref().filter(|_| version % self.config.evaluation.validate_every == 0) {
                 validator.run(&self.state.trainer.models, version, Some(&mut self.metrics))?;
             }
-            if version % self.config.training.checkpoint_every == 0 {
+            let seconds = self.config.training.checkpoint_seconds;
+            let due_by_time = seconds > 0 && self.last_checkpoint.elapsed() >= Duration::from_secs(seconds);
+            if version % self.config.training.checkpoint_every == 0 || due_by_time {
                 self.checkpoint()?;
             }
             if self.config.training.max_updates.is_some_and(|m| version >= m) {
@@ -259,9 +322,31 @@ impl Learner {
         Ok(None)
     }
 
+    /// Count an update that was not applied; log the first and then every power of two.
+    fn skipped(&mut self, why: SkippedUpdate) {
+        let c = &mut self.state.counters;
+        c.updates_skipped = c.updates_skipped.saturating_add(1);
+        if c.updates_skipped.is_power_of_two() {
+            tracing::warn!(skipped = c.updates_skipped, policy_version = c.policy_version, "skipped an update: {why}");
+        }
+    }
+
+    /// Weights that are not finite are never sent or saved. Updates with a non-finite loss or
+    /// gradient are skipped, so this cannot happen short of a bug; if it does, the learner stops,
+    /// and the launcher restarts it from its last checkpoint.
+    fn ensure_finite_weights(&self, what: &str) -> Result<()> {
+        anyhow::ensure!(
+            self.state.trainer.models.all_finite(),
+            "the weights after update {} are not finite: not {what} them; stopping so the run resumes from its last checkpoint",
+            self.policy_version()
+        );
+        Ok(())
+    }
+
     fn broadcast(&mut self) -> Result<()> {
+        self.ensure_finite_weights("broadcasting")?;
         let bytes = self.state.trainer.models.weights_to_bytes();
-        Transport::publish_weights(&self.ports.weights, self.policy_version(), &bytes).context("broadcasting weights")?;
+        Transport::publish_weights(&self.ports.weights, self.policy_version(), self.incarnation, &bytes).context("broadcasting weights")?;
         Ok(())
     }
 
@@ -280,6 +365,38 @@ impl Learner {
         Ok(())
     }
 
+    /// Bring the checkpoint's counters up to date with the batcher and the clock.
+    fn sync_counters(&mut self) {
+        let totals = self.batcher.totals;
+        let refused = self.refused_before.plus(&self.batcher.refused);
+        let wall_s = self.wall_s();
+        let c = &mut self.state.counters;
+        (c.env_steps, c.play_steps, c.play2_steps, c.distance_sum) =
+            (totals.env_steps, totals.play_steps, totals.play2_steps, totals.distance_sum);
+        c.slices_refused = self.refused_unattributed.saturating_add(refused.total());
+        c.refused = refused.by_reason().map(|(r, n)| (r.to_string(), n)).collect();
+        c.slices_dropped = self.dropped_before.saturating_add(self.batcher.dropped);
+        c.wall_s = wall_s;
+    }
+
+    fn wall_s(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// `row` with the run's counts as they are now.
+    fn counted_row(&mut self, row: Row) -> Row {
+        self.sync_counters();
+        let c = &self.state.counters;
+        let refused = Refused(std::array::from_fn(|i| c.refused.get(SliceError::REASONS[i]).copied().unwrap_or(0)));
+        Row {
+            slices_refused: c.slices_refused,
+            refused: refused.0,
+            slices_dropped: c.slices_dropped,
+            updates_skipped: c.updates_skipped,
+            ..row
+        }
+    }
+
     fn log(&mut self, losses: &TrainLosses) -> Result<()> {
         let now = Instant::now();
         let totals = self.batcher.totals;
@@ -289,29 +406,25 @@ impl Learner {
         let d_steps = totals.env_steps.saturating_sub(then_totals.env_steps);
         let share = |x: u64| if d_steps > 0 { x as f64 / d_steps as f64 } else { f64::NAN };
         let lags: Vec<u64> = self.batcher.last_versions.iter().map(|v| version.saturating_sub(1).saturating_sub(*v)).collect();
-        let c = &mut self.state.counters;
-        (c.env_steps, c.play_steps, c.play2_steps, c.distance_sum) =
-            (totals.env_steps, totals.play_steps, totals.play2_steps, totals.distance_sum);
-        c.slices_refused = self.refused_before + self.batcher.refused.total();
-        let row = Row {
+        let row = self.counted_row(Row {
             update: version,
-            wall_s: now.duration_since(self.started).as_secs_f64(),
+            wall_s: self.wall_s(),
             loss_id: losses.id,
             loss_lf: losses.lf.unwrap_or(f64::NAN),
             loss_sm: losses.sm,
             id_accuracy: losses.id_accuracy,
-            play_frequency: share(totals.play_steps - then_totals.play_steps),
-            play2_frequency: share(totals.play2_steps - then_totals.play2_steps),
+            play_frequency: share(totals.play_steps.saturating_sub(then_totals.play_steps)),
+            play2_frequency: share(totals.play2_steps.saturating_sub(then_totals.play2_steps)),
             mean_distance: if d_steps > 0 { (totals.distance_sum - then_totals.distance_sum) / d_steps as f64 } else { f64::NAN },
             env_steps: totals.env_steps,
-            updates_per_s: (version - then_version) as f64 / dt,
+            updates_per_s: version.saturating_sub(then_version) as f64 / dt,
             env_steps_per_s: d_steps as f64 / dt,
             policy_lag_mean: lags.iter().sum::<u64>() as f64 / lags.len().max(1) as f64,
             policy_lag_max: lags.iter().copied().max().unwrap_or(0),
-            slices_refused: c.slices_refused,
             actors_alive: self.actors_alive as u64,
             idle_share: (self.idle.as_secs_f64() / dt).min(1.0),
-        };
+            ..Row::default()
+        });
         self.metrics.write(&row)?;
         self.last_row = (now, version, totals);
         self.idle = Duration::ZERO;
@@ -319,13 +432,17 @@ impl Learner {
             self.metrics.status(&row)?;
             self.last_status = now;
         }
+        self.last_logged = Some(row);
         Ok(())
     }
 
     fn checkpoint(&mut self) -> Result<()> {
+        self.ensure_finite_weights("checkpointing")?;
+        self.sync_counters();
         let state = self.state.trainer.state_to_bytes();
         let keep = self.config.training.keep_checkpoints;
         let path = checkpoint::save(&self.run_dir.join("checkpoints"), &self.state.counters, &state, keep)?;
+        self.last_checkpoint = Instant::now();
         tracing::debug!(path = %path.display(), "checkpoint written");
         Ok(())
     }

@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod plot;
 pub mod probe;
 pub mod report;
+pub mod run_dir;
 pub mod tfevents;
 pub mod validation;
 
@@ -27,8 +28,13 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR", default_value = "runs/default")]
     pub run_dir: PathBuf,
     /// Resume from the newest checkpoint in the run directory (weights, optimiser, policy_version).
+    /// Needed, like --fresh, to start in a directory that already holds a run.
     #[arg(long)]
     pub resume: bool,
+    /// Start over in a run directory that already holds a run: move it aside to
+    /// DIR.replaced-<UTC time> (nothing is deleted), then train from scratch.
+    #[arg(long, conflicts_with = "resume")]
+    pub fresh: bool,
 }
 
 /// The options of the commands that read a trained run (`learner validate`, `probe`, `export`).
@@ -59,6 +65,10 @@ impl EvalArgs {
 /// Entry point of `learner run`, callable in-process by tests.
 pub fn run(args: &RunArgs) -> anyhow::Result<learner::Stop> {
     let config = args.config.load()?;
+    let start = run_dir::Start::from_flags(args.resume, args.fresh);
+    if let Some(aside) = run_dir::prepare(&args.run_dir, &config, start).map_err(run_dir::RunDirError::into_anyhow)? {
+        eprintln!("learner: moved the old run in {} aside to {}", args.run_dir.display(), aside.display());
+    }
     config.write_resolved(&args.run_dir)?;
     tracing::info!(
         profile = %config.profile, variant = %config.model.variant, actors = config.training.actors,

@@ -33,6 +33,11 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // First, so every file and directory of a run — and of the processes `launch` starts, which
+    // inherit it — is created under it.
+    if let Err(e) = owner_only_files() {
+        return shared::exit_code(Err(e));
+    }
     shared::logging::init();
     let cli = Cli::parse();
     let result = match cli.command {
@@ -46,4 +51,23 @@ fn main() -> ExitCode {
         Command::Report(args) => learner::report::report(&args),
     };
     shared::exit_code(result)
+}
+
+/// Run files (configs, checkpoints, metrics, logs) are the user's alone: umask 077 makes files 0600
+/// and directories 0700. `PLAYROOM_UMASK` (octal, e.g. 022) chooses another mask, e.g. to share
+/// runs with a group.
+fn owner_only_files() -> anyhow::Result<()> {
+    let mask = match std::env::var("PLAYROOM_UMASK") {
+        Err(std::env::VarError::NotPresent) => 0o077,
+        Ok(v) => match u32::from_str_radix(v.trim(), 8) {
+            Ok(m) if m <= 0o777 => m,
+            _ => return Err(shared::UsageError(format!("PLAYROOM_UMASK must be an octal mask such as 022 or 077, got '{v}'")).into()),
+        },
+        Err(e) => return Err(shared::UsageError(format!("PLAYROOM_UMASK: {e}")).into()),
+    };
+    // SAFETY: umask(2) only sets this process's file-mode creation mask; it cannot fail.
+    unsafe {
+        libc::umask(mask as libc::mode_t);
+    }
+    Ok(())
 }

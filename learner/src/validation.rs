@@ -186,6 +186,17 @@ impl Validator {
     }
 }
 
+/// Drop the rows of `run_dir`'s validation.csv past update `through` (a resumed learner validates
+/// those updates again). A run without the file gets none.
+pub fn keep_rows_through(run_dir: &Path, through: u64) -> std::io::Result<()> {
+    let path = run_dir.join(CSV);
+    if !path.exists() {
+        return Ok(());
+    }
+    let header: Vec<String> = COLUMNS.split(',').map(str::to_string).collect();
+    crate::metrics::keep_rows_through(&path, through, &header).map(|_| ())
+}
+
 /// Options of `learner validate`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ValidateArgs {

@@ -88,7 +88,7 @@ fn update_ms(config: &Config, updates: usize) -> f64 {
         losses: Tensor::rand([b, t], (Kind::Float, Device::Cpu)) * 0.6,
     };
     time_ms(updates, || {
-        std::hint::black_box(trainer.train_step(&batch));
+        std::hint::black_box(trainer.train_step(&batch).expect("a finite update"));
     })
 }
 

@@ -171,7 +171,7 @@ fn iceoryx_weights(config: &Config, blob: &[u8], n: usize) -> anyhow::Result<Fig
     let learner = Transport::open(config, "learner")?;
     let publisher = learner.weights_publisher(blob.len())?;
     let send = |i| {
-        Transport::publish_weights(&publisher, i, blob).expect("publish");
+        Transport::publish_weights(&publisher, i, 1, blob).expect("publish");
     };
     let make_receive = || {
         let actor = Transport::open(config, "actor-0").expect("actor node");
@@ -233,7 +233,7 @@ fn broadcast_to_actors(config: &Config, k: usize, rounds: u64) -> anyhow::Result
         ready.wait();
         for round in 1..=rounds {
             let start = origin.elapsed().as_nanos() as u64;
-            Transport::publish_weights(&publisher, round, &blob)?;
+            Transport::publish_weights(&publisher, round, 1, &blob)?;
             while loaded.iter().any(|t| t.load(Ordering::Acquire) <= start) {
                 std::thread::sleep(Duration::from_micros(50));
             }

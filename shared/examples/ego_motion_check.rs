@@ -31,7 +31,7 @@ fn main() -> anyhow::Result<()> {
             masked_actions: masked.index_select(0, &idx),
             losses: Tensor::zeros([b, config.policy.horizon as i64], (Kind::Float, tch::Device::Cpu)),
         };
-        let l = trainer.train_step(&batch);
+        let l = trainer.train_step(&batch).expect("a finite update");
         if step % 100 == 0 {
             let (mut fwd, mut rot) = (0.0, 0.0);
             tch::no_grad(|| {

@@ -13,14 +13,20 @@ pub mod weights;
 pub use config::{Config, ConfigArgs, ConfigError, Variant};
 pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS};
 
-/// Map a binary's result to its exit status: 0 on success, 2 for a configuration error (like a bad
-/// flag), 1 for anything else. The error and its context chain are logged first.
+/// A command refused because of how it was called, beyond its config's values — e.g. a run
+/// directory that already holds a run. Like a bad flag, it is the caller's to fix: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Map a binary's result to its exit status: 0 on success, 2 for a configuration error or a
+/// [`UsageError`] (like a bad flag), 1 for anything else. The error and its context chain are logged first.
 pub fn exit_code(result: anyhow::Result<()>) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {err:#}");
-            let config_error = err.chain().any(|e| e.downcast_ref::<ConfigError>().is_some());
+            let config_error = err.chain().any(|e| e.is::<ConfigError>() || e.is::<UsageError>());
             std::process::ExitCode::from(if config_error { ConfigError::EXIT_CODE as u8 } else { 1 })
         }
     }

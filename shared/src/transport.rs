@@ -149,6 +149,18 @@ pub fn registered_nodes() -> usize {
     nodes
 }
 
+/// The node name of actor `id`'s process with `incarnation`: the learner reads both back
+/// ([`Transport::live_actors`]) to tell whether an actor id's previous incarnation is still alive.
+pub fn actor_node_name(id: u32, incarnation: u64) -> String {
+    format!("actor-{id}.{incarnation:016x}")
+}
+
+/// (id, incarnation) from a node name written by [`actor_node_name`] (with its `@prefix`).
+pub fn parse_actor_node_name(name: &str) -> Option<(u32, u64)> {
+    let (id, incarnation) = name.strip_prefix("actor-")?.split('@').next()?.split_once('.')?;
+    Some((id.parse().ok()?, u64::from_str_radix(incarnation, 16).ok()?))
+}
+
 /// What of one run is still registered with iceoryx2 on this machine: its nodes (`*@prefix`,
 /// alive or dead) and its services (`prefix/...`). Empty once every process of the run has stopped
 /// and its resources are cleaned up — unlike a look at /dev/shm, this ignores other runs.
@@ -377,6 +389,12 @@ impl Transport {
         names
     }
 
+    /// (actor id, incarnation) of this run's live actor processes on this machine, from their node
+    /// names (see [`actor_node_name`]). Remote actors (behind a bridge) have no node here.
+    pub fn live_actors(&self) -> Vec<(u32, u64)> {
+        self.alive_nodes("actor-").iter().filter_map(|n| parse_actor_node_name(n)).collect()
+    }
+
     /// Write one slice straight into a loaned shared-memory sample and send it: the actor's path,
     /// and the one the transport benchmarks time.
     pub fn publish_slice(publisher: &HistoryPublisher, layout: &SliceLayout, slice: &HistorySlice) -> Result<usize, TransportError> {
@@ -391,10 +409,15 @@ impl Transport {
 
     /// Broadcast a weight blob (the learner's path, and the one the benchmarks time). An
     /// uninitialised loan written once: a zeroed one would write the blob's bytes twice.
-    pub fn publish_weights(publisher: &WeightsPublisher, policy_version: u64, blob: &[u8]) -> Result<usize, TransportError> {
+    pub fn publish_weights(
+        publisher: &WeightsPublisher,
+        policy_version: u64,
+        learner_incarnation: u64,
+        blob: &[u8],
+    ) -> Result<usize, TransportError> {
         let err = |e: &dyn std::fmt::Debug| TransportError::Port { service: "weights".into(), message: format!("{e:?}") };
         let mut sample = publisher.loan_slice_uninit(blob.len()).map_err(|e| err(&e))?;
-        *sample.user_header_mut() = WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version };
+        *sample.user_header_mut() = WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version, learner_incarnation };
         sample.write_from_slice(blob).send().map_err(|e| err(&e))
     }
 

@@ -31,6 +31,8 @@ pub enum WeightsError {
     Shape { name: String, expected: Vec<i64>, found: Vec<i64> },
     #[error("tensor `{name}` is {found}, expected F32")]
     Dtype { name: String, found: String },
+    #[error("tensor `{name}` holds a NaN or infinite value")]
+    NonFinite { name: String },
 }
 
 /// A decoded file: its metadata and its tensors (on the CPU), by name.
@@ -85,7 +87,9 @@ pub fn from_bytes(bytes: &[u8]) -> Result<WeightsFile, WeightsError> {
 }
 
 /// Copy `file`'s tensors whose names start with `prefix` (prefix stripped) into `targets`, which
-/// must match them one to one in name and shape. Checks everything before changing anything.
+/// must match them one to one in name and shape and hold only finite values. Checks everything
+/// before changing anything, so a refused file leaves every target as it was: an actor keeps acting
+/// with the weights it has, and one NaN would otherwise reach every later action and update.
 pub fn copy_into(targets: &[(String, Tensor)], file: &WeightsFile, prefix: &str) -> Result<(), WeightsError> {
     let source: BTreeMap<&str, &Tensor> = file
         .tensors
@@ -96,6 +100,10 @@ pub fn copy_into(targets: &[(String, Tensor)], file: &WeightsFile, prefix: &str)
         let found = source.get(name.as_str()).ok_or_else(|| WeightsError::MissingTensor(format!("{prefix}{name}")))?;
         if found.size() != target.size() {
             return Err(WeightsError::Shape { name: format!("{prefix}{name}"), expected: target.size(), found: found.size() });
+        }
+        // A scalar reduction: a NaN blob of the right shapes parses and would otherwise load.
+        if !bool::try_from(found.isfinite().all()).unwrap_or(false) {
+            return Err(WeightsError::NonFinite { name: format!("{prefix}{name}") });
         }
     }
     let known: std::collections::HashSet<&str> = targets.iter().map(|(n, _)| n.as_str()).collect();

@@ -124,7 +124,7 @@ mod tests {
         let (h, c) = open_progress(&encode(&header, bytemuck::cast_slice(&credits)), 4).unwrap();
         assert_eq!((h, c), (header, credits.clone()));
         assert!(matches!(open_progress(&encode(&header, bytemuck::cast_slice(&credits)), 5), Err(EnvelopeError::Progress { .. })));
-        let w = WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version: 9 };
+        let w = WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version: 9, learner_incarnation: 1 };
         assert_eq!(open_weights(&encode(&w, b"st")).unwrap(), (w, &b"st"[..]));
         assert_eq!(open_weights(&encode(&w, b"")), Err(EnvelopeError::EmptyWeights));
         let bad = WeightsHeader { format_version: 0, ..w };

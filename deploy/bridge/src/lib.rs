@@ -78,6 +78,7 @@ pub fn layout_of(config: &Config) -> serde_json::Value {
 /// learner host listens or where an actor host connects.
 pub fn run(config: &Config, role: Role, endpoints: &[String], stop: Arc<AtomicBool>) -> Result<Arc<Counters>> {
     anyhow::ensure!(!endpoints.is_empty(), "the bridge needs at least one endpoint (network.listen / network.connect)");
+    check_endpoints(config, role, endpoints)?;
     refuse_a_loop(config, role)?;
     let zconfig = session::zenoh_config(&config.network, role, endpoints)?;
     let session = zenoh::open(zconfig).wait().map_err(|e| anyhow::anyhow!("opening the zenoh session on {endpoints:?}: {e}"))?;
@@ -120,6 +121,25 @@ pub fn run(config: &Config, role: Role, endpoints: &[String], stop: Arc<AtomicBo
     outcome.map(|()| counters)
 }
 
+/// The network rules of the config (a listener off loopback needs TLS or user/password, unless
+/// `network.insecure`) hold for the endpoints this bridge opens, which a caller may pass from a
+/// command line rather than from the config.
+fn check_endpoints(config: &Config, role: Role, endpoints: &[String]) -> Result<()> {
+    let mut opened = config.clone();
+    match role {
+        Role::Learner => opened.network.listen = endpoints.to_vec(),
+        Role::Actors => opened.network.connect = endpoints.to_vec(),
+    }
+    shared::config::validate(&opened)?;
+    if role == Role::Learner && opened.network.insecure {
+        opened.network.insecure = false;
+        if shared::config::validate(&opened).is_err() {
+            tracing::warn!(?endpoints, "listening on the network without TLS or user/password (network.insecure = true)");
+        }
+    }
+    Ok(())
+}
+
 /// A learner host's and an actor host's bridge on the same iceoryx2 services would carry every
 /// slice round in a circle, two of one role would carry it twice; on one machine two "hosts" need
 /// two `transport.service_prefix`es.
@@ -141,4 +161,21 @@ fn refuse_a_loop(config: &Config, role: Role) -> Result<()> {
         config.transport.service_prefix
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Endpoints given to [`run`] directly are held to the same rules as the config's, and the
+    /// refusal is a config error (exit code 2), before any iceoryx2 node or zenoh session opens.
+    #[test]
+    fn run_refuses_an_unsecured_listener_on_the_network() {
+        let config = Config::default();
+        let stop = Arc::new(AtomicBool::new(false));
+        let err = run(&config, Role::Learner, &["tcp/0.0.0.0:7447".into()], stop).unwrap_err();
+        assert!(err.chain().any(|e| e.downcast_ref::<shared::ConfigError>().is_some()), "{err:#}");
+        let msg = format!("{err:#}");
+        assert!(msg.contains("network.listen") && msg.contains("tcp/0.0.0.0:7447 is not loopback"), "{msg}");
+    }
 }

@@ -1,5 +1,6 @@
 //! The zenoh session of a bridge, built from `[network]`: peers with explicit endpoints only (no
-//! multicast scouting), so a bridge talks to exactly the hosts it was told about.
+//! multicast scouting, and no gossip unless `network.gossip`), so a bridge talks to exactly the
+//! hosts it was told about.
 
 use anyhow::{Context, Result};
 use shared::config::NetworkConfig;
@@ -60,6 +61,8 @@ pub fn zenoh_config(net: &NetworkConfig, role: Role, endpoints: &[String]) -> Re
     };
     set("mode", json(&"peer"))?;
     set("scouting/multicast/enabled", "false".into())?;
+    // zenoh gossips by default: peers would learn of (and connect to) peers nobody named here.
+    set("scouting/gossip/enabled", json(&net.gossip))?;
     match role {
         Role::Learner => {
             set("listen/endpoints", json(&endpoints))?;
@@ -110,6 +113,20 @@ mod tests {
         let listen = c.get_json("listen/endpoints").unwrap();
         assert!(listen.contains("tcp/127.0.0.1:7447"), "{listen}");
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
+        assert_eq!(c.get_json("scouting/gossip/enabled").unwrap(), "false");
+    }
+
+    #[test]
+    fn gossip_is_off_unless_configured() {
+        let endpoints = ["tcp/10.0.0.5:7447".to_string()];
+        for role in [Role::Learner, Role::Actors] {
+            let off = zenoh_config(&NetworkConfig::default(), role, &endpoints).unwrap();
+            assert_eq!(off.get_json("scouting/gossip/enabled").unwrap(), "false", "{role:?}");
+            let net = NetworkConfig { gossip: true, ..NetworkConfig::default() };
+            let on = zenoh_config(&net, role, &endpoints).unwrap();
+            assert_eq!(on.get_json("scouting/gossip/enabled").unwrap(), "true", "{role:?}");
+            assert_eq!(on.get_json("scouting/multicast/enabled").unwrap(), "false", "{role:?}: gossip is not multicast");
+        }
     }
 
     #[test]

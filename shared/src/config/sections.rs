@@ -267,6 +267,9 @@ pub struct TrainingConfig {
     pub grad_clip: f64,
     /// Updates between atomic checkpoints (ours).
     pub checkpoint_every: u64,
+    /// Also checkpoint when this many seconds have passed since the last checkpoint (ours: 60), so
+    /// a learner crash costs at most a minute of training whatever the update rate; 0 turns it off.
+    pub checkpoint_seconds: u64,
     /// Checkpoints kept in the run directory, newest first; 0 keeps every one (the reproduction
     /// evaluates the saved checkpoints afterwards to draw validation curves).
     pub keep_checkpoints: usize,
@@ -292,6 +295,7 @@ impl Default for TrainingConfig {
             learning_rate: 1e-4,
             grad_clip: 1.0,
             checkpoint_every: 1000,
+            checkpoint_seconds: 60,
             keep_checkpoints: 3,
             broadcast_every: 1,
             max_updates: None,
@@ -320,6 +324,22 @@ pub struct TransportConfig {
     /// profile). Only a bridge or network failure between hosts loses contributions; a write-off
     /// that was only a delay costs a few extra queued slices, since credits count by contribution.
     pub credit_timeout_ms: u64,
+    /// A slice from a new incarnation of an actor id is refused while the old incarnation is
+    /// alive: its iceoryx2 node is still up, or (for a remote actor, which has no node here) it
+    /// sent a slice within this many milliseconds (ours: 10 s, far above an honest actor's gap
+    /// between contributions and below any restart a user would wait for). So a second publisher
+    /// cannot take over a live actor's credits.
+    pub takeover_ms: u64,
+    /// Contributions the learner queues per actor at most (ours: 4, twice max_in_flight, so the
+    /// credit write-offs of a network outage fit); older slices are dropped first and counted in
+    /// metrics.csv `slices_dropped`. Bounds the learner's memory and the policy lag whatever a
+    /// publisher sends.
+    pub max_queued_contributions: usize,
+    /// The largest world-model loss a slice may carry (ours: 1000). An honest per-step loss stays
+    /// near the chance loss (ID: ln 3 = 1.1 per action dimension; the loss bins C are ~0.3);
+    /// anything 1000x above it is a broken or hostile actor, and is refused before it reaches the
+    /// self-model's targets.
+    pub max_loss: f64,
 }
 
 impl Default for TransportConfig {
@@ -330,6 +350,9 @@ impl Default for TransportConfig {
             max_actors: 64,
             dead_node_check_ms: 1000,
             credit_timeout_ms: 30_000,
+            takeover_ms: 10_000,
+            max_queued_contributions: 4,
+            max_loss: 1000.0,
         }
     }
 }
@@ -418,6 +441,12 @@ pub struct NetworkConfig {
     /// An actor host's bridge asks the learner's for the newest weights and credits when it has
     /// heard nothing for this long (ours: 1 s; also how a restarted bridge catches up at once).
     pub refresh_ms: u64,
+    /// Let a learner host's bridge listen on a non-loopback endpoint without TLS or user/password.
+    /// Off: anyone who reaches the port could feed the learner slices or read its weights.
+    pub insecure: bool,
+    /// zenoh gossip scouting (peers telling each other about further peers). Off: a bridge talks
+    /// only to the endpoints it was given.
+    pub gossip: bool,
 }
 
 impl Default for NetworkConfig {
@@ -434,6 +463,8 @@ impl Default for NetworkConfig {
             auth_password: String::new(),
             auth_dictionary_file: String::new(),
             refresh_ms: 1000,
+            insecure: false,
+            gossip: false,
         }
     }
 }

@@ -130,6 +130,8 @@ fn validation_rules_name_field_and_rule() {
         ("network.listen=[\"udp/0.0.0.0:7447\"]", "network.listen", "`tcp/HOST:PORT`"),
         ("network.connect=[\"tcp/10.0.0.5\"]", "network.connect", "`tcp/HOST:PORT`"),
         ("network.connect=[\"tls/10.0.0.5:7447\"]", "network.tls_root_ca", "CA certificate"),
+        ("network.listen=[\"tcp/0.0.0.0:7447\"]", "network.listen", "tcp/0.0.0.0:7447 is not loopback"),
+        ("network.listen=[\"tls/0.0.0.0:7447\"]", "network.listen", "needs TLS (network.tls_certificate"),
         ("network.auth_password=\"pw\"", "network.auth_user", "a user is needed"),
         ("network.refresh_ms=1", "network.refresh_ms", "at least 10"),
         ("training.history_len=6", "training.history_len", "slice window"),
@@ -151,6 +153,49 @@ fn validation_rules_name_field_and_rule() {
             "--set {set}: expected field `{field}` and rule `{rule}`, got: {msg}"
         );
     }
+}
+
+/// A listener off loopback is refused unless it checks who connects (TLS on its endpoint, or a
+/// user/password dictionary) or the user opted out with network.insecure.
+#[test]
+fn a_listener_on_the_network_needs_tls_or_a_password_unless_insecure() {
+    let cpu = profile("cpu");
+    let refused = |sets: &[&str]| {
+        let msg = error(&cpu, sets);
+        assert!(
+            msg.starts_with("invalid config: network.listen: ") && msg.contains("is not loopback") && msg.contains("network.insecure = true"),
+            "{sets:?}: {msg}"
+        );
+        msg
+    };
+    refused(&["network.listen=[\"tcp/10.0.0.5:7447\"]"]);
+    refused(&["network.listen=[\"tcp/[::]:7447\"]"]);
+    // Looks like loopback by prefix, resolves anywhere.
+    refused(&["network.listen=[\"tcp/127.0.0.1.nip.io:7447\"]"]);
+    // Certificates secure tls/ endpoints only; a plain tcp/ one beside them is still open.
+    let tls = ["network.tls_root_ca=/etc/playroom/ca.pem", "network.tls_certificate=/etc/playroom/server.pem", "network.tls_private_key=/etc/playroom/server.key"];
+    let msg = refused(&[&["network.listen=[\"tls/0.0.0.0:7447\", \"tcp/0.0.0.0:7448\"]"], &tls[..]].concat());
+    assert!(msg.contains("tcp/0.0.0.0:7448") && !msg.contains("tls/0.0.0.0:7447"), "{msg}");
+    // A certificate without its key is no TLS listener.
+    refused(&["network.listen=[\"tls/0.0.0.0:7447\"]", tls[0], tls[1]]);
+    refused(&["network.listen=[\"tcp/0.0.0.0:7447\"]", "network.auth_user=actor-host", "network.auth_password=pw"]);
+
+    let accepted = |sets: &[&str]| load(&cpu, sets).unwrap_or_else(|e| panic!("{sets:?}: {e}"));
+    accepted(&[&["network.listen=[\"tls/0.0.0.0:7447\"]"], &tls[..]].concat());
+    accepted(&["network.listen=[\"tcp/0.0.0.0:7447\"]", "network.auth_dictionary_file=/etc/playroom/users.txt"]);
+    let c = accepted(&["network.listen=[\"tcp/0.0.0.0:7447\", \"tcp/10.0.0.5:7448\"]", "network.insecure=true"]);
+    assert!(c.network.insecure);
+    for e in ["tcp/127.0.0.1:7447", "tcp/127.1.2.3:7447", "tcp/[::1]:7447", "tcp/localhost:7447", "tcp/127.0.0.1:7447#iface=lo", "tcp/[::ffff:127.0.0.1]:7447"] {
+        accepted(&[&format!("network.listen=[\"{e}\"]")]);
+    }
+    for e in ["tls/127.0.0.1:7447", "tls/[::1]:7447", "tls/localhost:7447"] {
+        accepted(&[&format!("network.listen=[\"{e}\"]"), tls[0]]);
+    }
+    // The rule is the listener's: connecting anywhere is an actor host's business.
+    accepted(&["network.connect=[\"tcp/10.0.0.5:7447\"]"]);
+    // Off unless asked for.
+    let c = accepted(&[]);
+    assert!(!c.network.insecure && !c.network.gossip, "{:?}", c.network);
 }
 
 #[test]

@@ -205,10 +205,36 @@ fn network(c: &Config) -> Check {
             rule(ok, field, || format!("endpoints look like `tcp/HOST:PORT` or `tls/HOST:PORT`, got `{e}`"))?;
         }
     }
+    // Whoever reaches an open listener could feed the learner slices and read its weights, so off
+    // loopback a listener must check who connects: TLS on that endpoint (its certificate), or
+    // zenoh's user/password (a dictionary file makes the listener refuse unknown users).
+    for e in &n.listen {
+        let tls = e.starts_with("tls/") && !n.tls_certificate.is_empty() && !n.tls_private_key.is_empty();
+        let secured = loopback(e) || tls || !n.auth_dictionary_file.is_empty() || n.insecure;
+        rule(secured, "network.listen", || {
+            format!(
+                "{e} is not loopback: a listener on the network needs TLS (network.tls_certificate, \
+                 network.tls_private_key on a tls/ endpoint) or user/password (network.auth_dictionary_file); \
+                 set network.insecure = true to opt out"
+            )
+        })?;
+    }
     let tls = n.listen.iter().chain(&n.connect).any(|e| e.starts_with("tls/"));
     rule(!tls || !n.tls_root_ca.is_empty(), "network.tls_root_ca", || "a tls/ endpoint needs the CA certificate".into())?;
     rule(n.auth_password.is_empty() || !n.auth_user.is_empty(), "network.auth_user", || {
         "network.auth_password is set, so a user is needed too".into()
     })?;
     at_least(n.refresh_ms, 10, "network.refresh_ms")
+}
+
+/// Whether a zenoh endpoint (`tcp/HOST:PORT` or `tls/HOST:PORT`, possibly followed by `?metadata`
+/// or `#config`) reaches this machine only: 127.0.0.0/8, ::1 (also IPv4-mapped) or `localhost`.
+/// Anything else, `0.0.0.0` and `[::]` included, is on the network.
+fn loopback(endpoint: &str) -> bool {
+    let address = endpoint.split(['?', '#']).next().unwrap_or_default();
+    let Some((host, _port)) = address.split_once('/').and_then(|(_, a)| a.rsplit_once(':')) else {
+        return false;
+    };
+    let host = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')).unwrap_or(host);
+    host.eq_ignore_ascii_case("localhost") || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.to_canonical().is_loopback())
 }

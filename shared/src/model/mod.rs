@@ -19,7 +19,7 @@ pub use optim::Adam;
 pub use policy::{sample_boltzmann, score_candidates, Policy};
 pub use self_model::SelfModel;
 pub use targets::{thresh_action, thresh_loss};
-pub use trainer::{Batch, BatchLosses, TrainLosses, Trainer};
+pub use trainer::{all_finite, Batch, BatchLosses, SkippedUpdate, TrainLosses, Trainer};
 pub use world_model::{InverseDynamics, LatentFuture, WorldModel};
 
 /// Set libtorch's intra-op thread count for this process (actors: `policy.threads`, the learner:

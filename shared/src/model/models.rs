@@ -272,8 +272,11 @@ impl Models {
         weights::to_bytes(&self.named_variables(), self.metadata("weights"))
     }
 
-    /// Load weights written by `weights_to_bytes` (or the weights part of a trainer state). Refuses,
-    /// changing nothing, weights of another format, variant or architecture.
+    /// Load weights written by `weights_to_bytes` (or the weights part of a trainer state). All or
+    /// nothing: the bytes are parsed (a truncated or garbled blob fails here), the header checked,
+    /// then every tensor's presence, shape, dtype and finiteness, and only then is anything copied.
+    /// Refused weights — another format, variant or architecture, a missing, extra or misshapen
+    /// tensor, a NaN or infinite value — leave the model exactly as it was.
     pub fn load_weights(&mut self, bytes: &[u8]) -> Result<(), WeightsError> {
         let file = weights::from_bytes(bytes)?;
         self.check_header(&file)?;

@@ -62,6 +62,11 @@ impl Adam {
         }
     }
 
+    /// Whether every gradient is finite (the clip below would keep a NaN).
+    pub fn gradients_finite(&self) -> bool {
+        self.groups.iter().flat_map(|(_, s)| s.iter()).all(|slot| super::trainer::all_finite(&slot.param.grad()))
+    }
+
     /// Clip every gradient element-wise, then one Adam step on every parameter with a gradient.
     pub fn step(&mut self) {
         self.step += 1;

@@ -64,7 +64,16 @@ pub fn score_candidates(models: &Models, prev: &Encoding, cur: &Encoding, candid
 }
 
 /// Sample an index from π ∝ exp(β·scores) (β = 0: uniform) with tch's RNG.
+///
+/// Scores that are not all finite (a self-model gone NaN or infinite) give a uniform choice
+/// instead: softmax turns one NaN into all-NaN probabilities, on which `multinomial` panics and
+/// takes the actor down, and there is no meaningful ranking left to follow anyway. Acting
+/// uniformly — the RP policy — keeps the actor gathering data until good weights arrive.
 pub fn sample_boltzmann(scores: &Tensor, beta: f64) -> i64 {
-    let probs = (scores.to_kind(Kind::Double) * beta).softmax(0, Kind::Double); // [K]
-    probs.multinomial(1, true).int64_value(&[0])
+    let scaled = scores.to_kind(Kind::Double) * beta; // [K]
+    let k = scaled.size1().expect("scores are one-dimensional");
+    if !bool::try_from(scaled.isfinite().all()).unwrap_or(false) {
+        return Tensor::randint(k, [1], (Kind::Int64, scores.device())).int64_value(&[0]);
+    }
+    scaled.softmax(0, Kind::Double).multinomial(1, true).int64_value(&[0])
 }

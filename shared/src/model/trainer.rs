@@ -79,6 +79,15 @@ impl Models {
     }
 }
 
+/// Why an update was not applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SkippedUpdate {
+    #[error("the batch's loss is not finite")]
+    Loss,
+    #[error("a gradient is not finite")]
+    Gradients,
+}
+
 /// The learner's models and optimiser state.
 pub struct Trainer {
     pub models: Models,
@@ -106,29 +115,37 @@ impl Trainer {
     }
 
     /// One update. The three losses share no parameter, so one backward of their sum gives each
-    /// group exactly its own loss's gradient.
-    pub fn train_step(&mut self, batch: &Batch) -> TrainLosses {
+    /// group exactly its own loss's gradient. An update whose loss or gradients are not finite is
+    /// skipped, never applied: one such step would make every weight and Adam moment NaN for good.
+    pub fn train_step(&mut self, batch: &Batch) -> Result<TrainLosses, SkippedUpdate> {
         self.optimiser.zero_grad();
         let losses = self.models.batch_losses(batch);
         let id = losses.id.mean(Kind::Float);
         let sm = losses.sm.mean(Kind::Float);
         let lf = losses.lf.as_ref().map(|l| l.mean(Kind::Float));
+        let values = TrainLosses {
+            id: id.double_value(&[]),
+            lf: lf.as_ref().map(|l| l.double_value(&[])),
+            sm: sm.double_value(&[]),
+            id_accuracy: tch::no_grad(|| {
+                let target = thresh_action(&batch.masked_actions.to_device(self.models.device()).select(1, 1));
+                losses.id_logits.argmax(-1, false).eq_tensor(&target).to_kind(Kind::Float).mean(Kind::Float).double_value(&[])
+            }),
+        };
+        if ![values.id, values.sm, values.lf.unwrap_or(0.0)].iter().all(|v| v.is_finite()) {
+            return Err(SkippedUpdate::Loss);
+        }
         let total = match &lf {
             Some(lf) => &id + &sm + lf,
             None => &id + &sm,
         };
         total.backward();
-        self.optimiser.step();
-        let id_accuracy = tch::no_grad(|| {
-            let target = thresh_action(&batch.masked_actions.to_device(self.models.device()).select(1, 1));
-            losses.id_logits.argmax(-1, false).eq_tensor(&target).to_kind(Kind::Float).mean(Kind::Float).double_value(&[])
-        });
-        TrainLosses {
-            id: id.double_value(&[]),
-            lf: lf.map(|l| l.double_value(&[])),
-            sm: sm.double_value(&[]),
-            id_accuracy,
+        if !self.optimiser.gradients_finite() {
+            self.optimiser.zero_grad();
+            return Err(SkippedUpdate::Gradients);
         }
+        self.optimiser.step();
+        Ok(values)
     }
 
     /// Weights, Adam moments and step count as one safetensors file, for checkpoints.
@@ -149,6 +166,11 @@ impl Trainer {
         if file.meta("kind")? != "trainer-state" {
             return Err(WeightsError::Format("a weights file holds no optimiser state".into()));
         }
+        // A checkpoint written before the learner guarded its updates may hold NaN weights or
+        // moments; resuming from it would poison every update after it.
+        if let Some((name, _)) = file.tensors.iter().find(|(_, t)| !all_finite(t)) {
+            return Err(WeightsError::Format(format!("tensor `{name}` holds non-finite values")));
+        }
         let (params, moments): (Vec<_>, Vec<_>) =
             file.tensors.into_iter().partition(|(name, _)| !name.starts_with(optim::PREFIX));
         let params = WeightsFile { metadata: file.metadata.clone(), tensors: params.into_iter().collect() };
@@ -159,5 +181,18 @@ impl Trainer {
         weights::copy_into(&scratch, &params, "")?;
         self.optimiser.load_state(&moments)?;
         weights::copy_into(&vars, &params, "")
+    }
+}
+
+/// Every element finite. A sum in f64 is exact enough for this (a finite f32 tensor cannot overflow
+/// it) and cheaper than materialising a boolean mask.
+pub fn all_finite(t: &Tensor) -> bool {
+    !t.defined() || t.numel() == 0 || t.sum(Kind::Double).double_value(&[]).is_finite()
+}
+
+impl Models {
+    /// Every weight finite: the learner checks this before it broadcasts or checkpoints.
+    pub fn all_finite(&self) -> bool {
+        self.named_variables().iter().all(|(_, t)| all_finite(t))
     }
 }

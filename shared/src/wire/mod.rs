@@ -12,8 +12,11 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::{Config, GroundTruth};
 
+mod limits;
+pub use limits::{SliceLimits, ACTION_TOLERANCE, SHAPES};
+
 /// Bumped whenever the header or payload layout changes; slices of another version are refused.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Frames in a slice: o_{t−1}, o_t, o_{t+1}.
 pub const SLICE_FRAMES: usize = 3;
@@ -135,6 +138,31 @@ pub enum SliceError {
     NonFinite { section: &'static str },
     #[error("actor id {got} is outside the service's capacity of {max} actors")]
     ActorId { got: u32, max: usize },
+    #[error("section {section} holds a value outside its physical range")]
+    OutOfRange { section: &'static str },
+    #[error("header counters are implausible: {detail}")]
+    Counters { detail: &'static str },
+    #[error("actor {actor} is alive as another incarnation; a new one takes over once it is gone")]
+    Takeover { actor: u32 },
+}
+
+impl SliceError {
+    /// The reasons a learner counts refusals by, in the order of metrics.csv's `refused_*` columns.
+    pub const REASONS: [&'static str; 7] =
+        ["format_version", "length", "non_finite", "actor_id", "out_of_range", "counters", "takeover"];
+
+    /// This error's index in [`SliceError::REASONS`].
+    pub fn reason(&self) -> usize {
+        match self {
+            SliceError::FormatVersion { .. } => 0,
+            SliceError::Length { .. } => 1,
+            SliceError::NonFinite { .. } => 2,
+            SliceError::ActorId { .. } => 3,
+            SliceError::OutOfRange { .. } => 4,
+            SliceError::Counters { .. } => 5,
+            SliceError::Takeover { .. } => 6,
+        }
+    }
 }
 
 /// One history slice at anchor t, owned (SPEC §5).
@@ -242,6 +270,10 @@ pub struct WeightsHeader {
     pub format_version: u32,
     pub _pad: u32,
     pub policy_version: u64,
+    /// The broadcasting learner's incarnation (as in [`ProgressHeader`]): within one incarnation an
+    /// actor only takes weights whose version moves forward; a new learner (resumed from a
+    /// checkpoint, possibly at an older version) starts the count again.
+    pub learner_incarnation: u64,
 }
 
 /// Header of the learner's progress notice. Its `[u64]` payload holds, per actor id, the incarnation

@@ -4,7 +4,7 @@ use tch::{Device, Kind, Tensor};
 
 use super::{random_batch, smoke};
 use crate::config::Variant;
-use crate::model::{score_candidates, Models, Policy, SelfModel};
+use crate::model::{sample_boltzmann, score_candidates, Models, Policy, SelfModel};
 
 #[test]
 fn batched_candidate_scores_equal_separate_calls() {
@@ -75,7 +75,7 @@ fn choices_follow_the_boltzmann_distribution_of_the_scores() {
     let frame = random_batch(&config, 1).frames.select(1, 0);
     let code = models.encode(&frame);
 
-    // 16.27 is the 0.999 quantile of χ² with 4 degrees of freedom; the seed is fixed.
+    // 16.27 is the 0.997 quantile of χ² with 4 degrees of freedom (5 candidates); the seed is fixed.
     for beta in [0.0, 1.0, 2.5] {
         config.policy.beta = beta;
         let policy = Policy::new(&config);
@@ -123,4 +123,37 @@ fn acting_is_deterministic_under_a_seed_and_stays_in_range() {
             assert!(action.iter().all(|x| (-1.0..=1.0).contains(x)), "{action:?}");
         }
     }
+}
+
+/// A self-model gone NaN or infinite must not take the actor down (multinomial panics on NaN
+/// probabilities): the choice falls back to uniform over the candidates.
+#[test]
+fn non_finite_scores_give_a_uniform_choice_instead_of_a_panic() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(9);
+    let scores = Tensor::from_slice(&[0.1f32, f32::NAN, 0.3, 0.2, 5.0]);
+    let mut counts = vec![0u64; 5];
+    for _ in 0..10_000 {
+        counts[sample_boltzmann(&scores, 2.5) as usize] += 1;
+    }
+    // 18.47 is the 0.999 quantile of χ² with 4 degrees of freedom; the seed is fixed. With the
+    // finite scores followed instead, index 4 (σ = 5, β = 2.5) would take nearly every draw.
+    assert!(chi_square(&counts, &[0.2; 5]) < 18.47, "NaN scores: counts {counts:?} are not uniform");
+    for scores in [[f32::INFINITY, 0.0, 1.0], [f32::NAN; 3], [f32::NEG_INFINITY, f32::INFINITY, 0.0]] {
+        let i = sample_boltzmann(&Tensor::from_slice(&scores), 1.0);
+        assert!((0..3).contains(&i), "{scores:?}: index {i}");
+    }
+
+    // And through the policy: a NaN self-model still acts, within the action range.
+    let config = smoke(Variant::IdSp);
+    let models = Models::new(&config, Device::Cpu);
+    tch::no_grad(|| {
+        for t in models.sm_vs.variables().values() {
+            let _ = t.shallow_clone().fill_(f64::NAN);
+        }
+    });
+    let codes = models.encode(&random_batch(&config, 1).frames.select(0, 0));
+    let action = Policy::new(&config).act(&models, Some(&codes.row(0)), &codes.row(1));
+    assert_eq!(action.len(), config.action_dim());
+    assert!(action.iter().all(|x| (-1.0..=1.0).contains(x)), "{action:?}");
 }

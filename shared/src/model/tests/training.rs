@@ -62,7 +62,7 @@ fn frozen_encoder_stays_bit_identical_while_its_heads_learn() {
         let encoder = snapshot(&trainer.models, "wm.encoder.");
         let heads = snapshot(&trainer.models, "wm.id.");
         for _ in 0..20 {
-            trainer.train_step(&random_batch(&config, 4));
+            trainer.train_step(&random_batch(&config, 4)).unwrap();
         }
         let encoder_after = snapshot(&trainer.models, "wm.encoder.");
         let heads_after = snapshot(&trainer.models, "wm.id.");
@@ -82,10 +82,10 @@ fn training_on_a_fixed_batch_reduces_every_loss() {
         let mut trainer = Trainer::new(&config, Device::Cpu);
         let batch = random_batch(&config, 8);
         let lf_init = snapshot(&trainer.models, "lf.");
-        let first = trainer.train_step(&batch);
+        let first = trainer.train_step(&batch).unwrap();
         let mut last = first;
         for _ in 0..150 {
-            last = trainer.train_step(&batch);
+            last = trainer.train_step(&batch).unwrap();
         }
         assert!(last.id < 0.5 * first.id, "{variant}: L_ID {} → {}", first.id, last.id);
         assert!(last.sm < 0.5 * first.sm, "{variant}: L_Λ {} → {}", first.sm, last.sm);
@@ -117,7 +117,7 @@ fn trainer_state_round_trip_resumes_training_exactly() {
     let config = smoke(Variant::LfSp);
     let mut original = Trainer::new(&config, Device::Cpu);
     for _ in 0..3 {
-        original.train_step(&random_batch(&config, 4));
+        original.train_step(&random_batch(&config, 4)).unwrap();
     }
     let state = original.state_to_bytes();
     tch::manual_seed(99);
@@ -126,8 +126,8 @@ fn trainer_state_round_trip_resumes_training_exactly() {
     assert_eq!(restored.steps(), 3);
 
     let batch = random_batch(&config, 4);
-    let a = original.train_step(&batch);
-    let b = restored.train_step(&batch);
+    let a = original.train_step(&batch).unwrap();
+    let b = restored.train_step(&batch).unwrap();
     assert_eq!(a, b);
     for ((name, x), (_, y)) in original.models.named_variables().iter().zip(restored.models.named_variables()) {
         assert!(x.equal(&y), "{name} differs after one more step");
@@ -135,4 +135,28 @@ fn trainer_state_round_trip_resumes_training_exactly() {
     // Plain weights hold no optimiser state.
     let err = restored.load_state(&original.models.weights_to_bytes()).unwrap_err();
     assert!(err.to_string().contains("optimiser"), "{err}");
+}
+
+#[test]
+fn an_update_with_a_non_finite_loss_is_skipped_and_changes_nothing() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(4);
+    let config = smoke(Variant::IdSp);
+    let mut trainer = Trainer::new(&config, Device::Cpu);
+    let before = snapshot(&trainer.models, "");
+    let steps = trainer.steps();
+    // What one absurd slice did before the learner checked values: actions of ±3.4e38 in a batch.
+    let mut batch = random_batch(&config, 4);
+    batch.masked_actions = batch.masked_actions.ones_like() * 3.4e38;
+    batch.actions = batch.actions.ones_like() * 3.4e38;
+    let skipped = trainer.train_step(&batch).expect_err("a non-finite update must be skipped");
+    assert!(matches!(skipped, crate::model::SkippedUpdate::Loss | crate::model::SkippedUpdate::Gradients), "{skipped:?}");
+    assert_eq!(trainer.steps(), steps, "Adam took no step");
+    for ((name, a), (_, b)) in snapshot(&trainer.models, "").iter().zip(&before) {
+        assert!(a.equal(b), "{name} changed");
+    }
+    assert!(trainer.models.all_finite());
+    // And the next honest batch trains as usual.
+    trainer.train_step(&random_batch(&config, 4)).expect("an honest update");
+    assert!(trainer.models.all_finite());
 }

@@ -78,6 +78,67 @@ fn weights_of_another_variant_or_shape_are_refused_by_name() {
     assert!(matches!(err, WeightsError::Format(_)), "{err}");
 }
 
+/// Every parameter's exact bits, by name.
+fn bits(models: &Models) -> Vec<(String, Vec<u32>)> {
+    models
+        .named_variables()
+        .into_iter()
+        .map(|(n, t)| (n, Vec::<f32>::try_from(t.flatten(0, -1)).unwrap().into_iter().map(f32::to_bits).collect()))
+        .collect()
+}
+
+/// What an actor is sent can be truncated, or NaN with the right shapes, or misshapen: each is
+/// refused with an error that says why, and the model is left bit for bit as it was — no tensor
+/// half-copied. The bad tensor sorts last, so a loader that copied while checking would have
+/// overwritten every other one first.
+#[test]
+fn refused_weights_leave_the_model_bit_for_bit_unchanged() {
+    let _rng = super::rng_lock();
+    let config = smoke(Variant::LfSp);
+    tch::manual_seed(1);
+    let source = Models::new(&config, Device::Cpu);
+    tch::manual_seed(2);
+    let mut target = Models::new(&config, Device::Cpu);
+    let before = bits(&target);
+    assert_ne!(before, bits(&source), "differently seeded models differ");
+    let good = source.weights_to_bytes();
+    let tensors = source.named_variables();
+    let last = tensors.last().unwrap().0.clone();
+    let with_last = |t: Tensor| {
+        let mut tensors: Vec<(String, Tensor)> = tensors.iter().map(|(n, t)| (n.clone(), t.detach().copy())).collect();
+        tensors.last_mut().unwrap().1 = t;
+        weights::to_bytes(&tensors, source.metadata("weights"))
+    };
+    let poisoned = |value: f64| {
+        let t = tensors.last().unwrap().1.detach().copy();
+        let _ = t.flatten(0, -1).get(0).fill_(value);
+        with_last(t)
+    };
+
+    /// Whether the error is the right one, given the name of the bad tensor.
+    type Expected = fn(&WeightsError, &str) -> bool;
+    let refusals: Vec<(&str, Vec<u8>, Expected)> = vec![
+        ("truncated", good[..good.len() / 2].to_vec(), |e, _| matches!(e, WeightsError::Format(_))),
+        ("truncated by one byte", good[..good.len() - 1].to_vec(), |e, _| matches!(e, WeightsError::Format(_))),
+        ("one NaN", poisoned(f64::NAN), |e, last| matches!(e, WeightsError::NonFinite { name } if name == last)),
+        ("one −∞", poisoned(f64::NEG_INFINITY), |e, last| matches!(e, WeightsError::NonFinite { name } if name == last)),
+        ("wrong shape", with_last(Tensor::zeros([2, 3], (Kind::Float, Device::Cpu))), |e, last| {
+            matches!(e, WeightsError::Shape { name, found, .. } if name == last && found == &[2, 3])
+        }),
+    ];
+    for (what, bytes, expected) in refusals {
+        let err = target.load_weights(&bytes).expect_err(what);
+        assert!(expected(&err, &last), "{what}: refused with the wrong error: {err}");
+        assert!(bits(&target) == before, "{what}: a refused load changed the model");
+    }
+    let err = target.load_weights(&poisoned(f64::NAN)).unwrap_err();
+    assert!(err.to_string().contains(&last) && err.to_string().contains("NaN"), "the reason names the tensor: {err}");
+
+    // The same model still takes good weights, all of them.
+    target.load_weights(&good).expect("good weights load after refusals");
+    assert!(bits(&target) == bits(&source));
+}
+
 /// The exported weights, loaded into the PyTorch mirror of the network (scripts/check_weights.py),
 /// give the same WM encoder output and the same learner losses.
 #[test]
@@ -135,7 +196,7 @@ fn exported_weights_match_pytorch_with(fusion: Fusion) {
 
     // And two updates on that batch: Adam and the clip as PyTorch's, parameter groups as the paper's.
     for _ in 0..2 {
-        trainer.train_step(&batch);
+        trainer.train_step(&batch).unwrap();
     }
     std::fs::write(dir.path().join("after_steps.safetensors"), trainer.models.weights_to_bytes()).unwrap();
 
