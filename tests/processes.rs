@@ -46,6 +46,15 @@ fn four_actors_and_a_learner_train_until_max_updates_and_leave_nothing_behind() 
         seen = children(launcher.id()).into_iter().map(|(p, _)| p).collect();
         seen.len() == 5
     });
+    // Actors yield the cores to the learner (policy.nice = 10), the learner keeps the launcher's.
+    let nice = |pid: u32| -> i64 {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        stat[stat.rfind(')').map_or(0, |i| i + 2)..].split_whitespace().nth(16).and_then(|n| n.parse().ok()).unwrap_or(i64::MIN)
+    };
+    let (learner, actors): (Vec<_>, Vec<_>) = children(launcher.id()).into_iter().partition(|(_, c)| c.contains("learner"));
+    let base = nice(launcher.id());
+    wait_for(LONG, "the actors to lower their priority", || actors.iter().all(|(p, _)| nice(*p) >= (base + 10).min(19)));
+    assert!(learner.iter().all(|(p, _)| nice(*p) == base), "the learner runs at the launcher's priority");
     // The per-run check sees the run while it is up, so an empty answer after it means something.
     wait_for(LONG, "the run's iceoryx2 nodes", || shared::transport::leftovers("it-train").iter().any(|l| l.starts_with("node")));
     let status = wait_exit(&mut launcher, LONG);

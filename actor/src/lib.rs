@@ -33,6 +33,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
         .into());
     }
+    lower_priority(config.policy.nice);
     tracing::info!(id = args.id, profile = %config.profile, variant = %config.model.variant, "actor starting");
     let mut actor = actor_loop::ActorLoop::new(config, args.id)?;
     actor.run(args.max_steps)?;
@@ -41,4 +42,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         weights_refused = actor.weights_refused(), "actor stopped"
     );
     Ok(())
+}
+
+/// Yield the cores to the learner, the serial stage (`policy.nice` says why and what it measured).
+/// A failure only costs speed, so it is logged, not fatal.
+fn lower_priority(increment: i32) {
+    if increment == 0 {
+        return;
+    }
+    // SAFETY: setpriority(2) on this process only; it has no memory-safety preconditions.
+    let current = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+    let target = (current + increment).min(19);
+    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, target) } != 0 {
+        tracing::warn!(increment, "could not lower this actor's priority: {}", std::io::Error::last_os_error());
+    }
 }

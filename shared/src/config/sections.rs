@@ -234,6 +234,13 @@ pub struct PolicyConfig {
     pub device: String,
     /// libtorch intra-op threads per actor (ours: 1, one core per actor process).
     pub threads: usize,
+    /// Nice increment an actor process gives itself at start, 0–19 (ours: 10). The learner is the
+    /// one serial stage: at equal priority 16 actors share the cores with it thread by thread, it
+    /// ran at 46% of a core, and whenever every actor then waited for credits a core stood idle
+    /// (13% of the machine). With actors at nice 10 the learner runs when it has a batch and the
+    /// actors fill every other cycle: 3.63 -> 4.15 updates/s on 2 cores, same run (notes/issues.md,
+    /// issue 14). A machine with cores to spare loses nothing by it.
+    pub nice: i32,
 }
 
 impl Default for PolicyConfig {
@@ -245,6 +252,7 @@ impl Default for PolicyConfig {
             loss_bins: vec![0.28],
             device: "cpu".into(),
             threads: 1,
+            nice: 10,
         }
     }
 }

@@ -121,7 +121,8 @@ fn policy(c: &Config) -> Check {
     }
     increasing(&p.loss_bins, "policy.loss_bins")?;
     device(&p.device, "policy.device")?;
-    at_least(p.threads as u64, 1, "policy.threads")
+    at_least(p.threads as u64, 1, "policy.threads")?;
+    rule((0..=19).contains(&p.nice), "policy.nice", || format!("must be a nice increment in 0..=19, got {}", p.nice))
 }
 
 fn training(c: &Config) -> Check {
