@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde::Serialize;
 
+pub mod attention;
+
 /// Options of `learner report`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ReportArgs {
@@ -45,6 +47,9 @@ pub struct RunFigures {
     pub presence_error: Option<f64>,
     pub localization_px: Option<f64>,
     pub recognition_acc: Option<f64>,
+    /// Time to object attention (see [`attention`]); None if the play share never held 5% over a
+    /// 2,000-update window.
+    pub attention: Option<attention::Attention>,
 }
 
 /// The paper's Table 1 (1 object), columns IDRW-RP, IDRW-SP, ID-RP, ID-SP, LF-SP.
@@ -102,6 +107,8 @@ pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
         f.minutes = trained_minutes(&metrics).or(minutes);
         f.updates = metrics.last().and_then(|r| num(r, "update")).unwrap_or(0.0) as u64;
         f.object_frequency = object_frequency(&metrics);
+        let rows = metrics.iter().filter_map(|r| Some((num(r, "update")? as u64, num(r, "wall_s")?, num(r, "play_frequency"))));
+        f.attention = attention::time_to_attention(&attention::points(rows));
     }
     // Validation: the row of the newest evaluated checkpoint, accuracies in %.
     if let Some(last) = read_csv(&dir.join("validation.csv")).iter().max_by_key(|r| num(r, "update").unwrap_or(0.0) as u64) {
@@ -205,6 +212,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     md.push_str("share of play-state steps over the last tenth of training; transfer figures are test-set figures of ");
     md.push_str("the best (layer, α) per task chosen on validation. `–`: not measured.\n\n");
     md.push_str(&table(&runs));
+    md.push_str(&attention_section(&runs));
     md.push_str("\n## Figures\n\n");
     for name in ["wm_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
         if args.out.join("figures").join(format!("{name}.png")).exists() {
@@ -228,7 +236,31 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         md.push_str("```\n");
     }
     std::fs::write(args.out.join("report.md"), md)?;
+    print!("{}", attention_section(&runs));
     Ok(())
+}
+
+/// One line per run: when it began to attend to objects, and whether it kept on.
+fn attention_section(runs: &[RunFigures]) -> String {
+    let mut s = format!(
+        "\nTime to object attention: the end of the first {}-update window whose mean play-state share is at \
+         least {:.0}% (random policy: 0.2–0.6%), learner minutes from the start.\n\n",
+        attention::WINDOW,
+        100.0 * attention::THRESHOLD
+    );
+    for r in runs {
+        let line = match r.attention {
+            Some(a) => format!(
+                "{:.1} min, {} updates; {}",
+                a.minutes,
+                a.updates,
+                if a.held { "stayed at or above it to the end" } else { "fell below it later" }
+            ),
+            None => format!("not reached in {} updates", r.updates),
+        };
+        let _ = writeln!(s, "- {}: {line}", r.variant);
+    }
+    s
 }
 
 #[cfg(test)]
