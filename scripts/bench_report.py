@@ -6,7 +6,7 @@ import argparse, csv, glob, json, os, platform, re, subprocess, time
 TARGETS = [
     # key, label, comparison, bound, unit
     ("env_steps_per_s_cpu", "physics + render + readback, 64x64, one core", ">=", 1000, "steps/s"),
-    ("actor_steps_per_s_cpu", "full actor step, cpu (K=1000, T=5), one core", ">=", 150, "steps/s"),
+    ("actor_steps_per_s_cpu", "full actor step, cpu (K=1000, the profile's T), one core", ">=", 150, "steps/s"),
     ("actor_overhead_share_cpu", "non-network overhead of the actor step", "<", 0.20, "share"),
     ("ipc_vs_memcpy_slice_paper", "iceoryx2 slice delivery / one memcpy (paper slice)", "<=", 1.5, "x"),
     ("ipc_speedup_slice_paper", "iceoryx2 vs socket + bincode (paper slice)", ">=", 5.0, "x faster"),
@@ -14,6 +14,7 @@ TARGETS = [
     ("learner_ratio_vs_pytorch_paper", "learner update, ours / PyTorch (paper)", "<=", 1.0, "ratio"),
     ("learner_idle_share_16", "learner idle for want of data, 16 actors", "<=", 0.10, "share"),
     ("policy_lag_p99_16", "policy lag p99, 16 actors", "<=", 2, "versions"),
+    ("pipeline_efficiency_16", "updates/s, 16 actors / what the cores could do with this run's parts", ">=", 0.9, "ratio"),
 ]
 
 
@@ -89,6 +90,19 @@ def main():
     if base:
         for n, fig in scaling.items():
             out[f"scaling_efficiency_{n}"] = fig["env_steps_per_s"] / (base * min(n, cores))
+    # Pipeline efficiency: updates/s of `learner launch` with 16 actors on the cpu profile against
+    # what the cores could do with the parts measured in this same run: each update costs one
+    # learner update plus actors x gather_per_batch actor steps (at the profile's own T), so the
+    # ideal is cores / (update s + steps per update x step s).
+    update_ms, step_rate, rate16 = (out.get(k) for k in ["learner_update_ms_cpu", "actor_steps_per_s_cpu", "scaling_updates_per_s_16"])
+    if update_ms and step_rate and rate16:
+        import tomllib
+        with open("configs/cpu.toml", "rb") as f:
+            gather = tomllib.load(f).get("training", {}).get("gather_per_batch", 3)
+        ideal = cores / (update_ms / 1e3 + 16 * gather / step_rate)
+        out["pipeline_steps_per_update_16"] = 16 * gather
+        out["pipeline_ideal_updates_per_s_16"] = ideal
+        out["pipeline_efficiency_16"] = rate16 / ideal
     mem_path = os.path.join(args.dir, "raw", "memory.json")
     if os.path.exists(mem_path):
         m = load_json(mem_path)
@@ -125,10 +139,10 @@ def main():
         met = "—" if v is None else ("yes" if ops[op](v, bound) else "**no**")
         lines.append(f"| {label} (`{key}`) | {fmt(v)} {unit} | {op} {bound} | {met} |")
     lines += ["", "## Actor step, stage by stage (ms per step, one thread)", "", "| stage | cpu | paper |", "|---|---|---|"]
-    stages = sorted({k[len("actor_ms_"):-len("_cpu")] for k in out if k.startswith("actor_ms_") and k.endswith("_cpu") and "_t40" not in k})
+    stages = sorted({k[len("actor_ms_"):-len("_cpu")] for k in out if k.startswith("actor_ms_") and k.endswith("_cpu") and "_t40" not in k and "_t5" not in k})
     for s in stages:
         lines.append(f"| {s.replace('_', ' ')} | {fmt(out.get(f'actor_ms_{s}_cpu'))} | {fmt(out.get(f'actor_ms_{s}_paper'))} |")
-    for key in ["actor_steps_per_s", "actor_steps_per_s_t40", "actor_network_share", "actor_overhead_share", "env_steps_per_s"]:
+    for key in ["actor_steps_per_s", "actor_steps_per_s_t5", "actor_steps_per_s_t40", "actor_network_share", "actor_overhead_share", "env_steps_per_s"]:
         lines.append(f"| {key.replace('_', ' ')} | {fmt(out.get(key + '_cpu'))} | {fmt(out.get(key + '_paper'))} |")
     lines += ["", "## Transport (p50 / p99 µs, messages/s)", "", "| message | iceoryx2 | socket + bincode | memcpy | iceoryx2 speed-up vs socket | iceoryx2 / memcpy |", "|---|---|---|---|---|---|"]
     for what in ["slice_cpu", "slice_paper", "weights_cpu", "weights_paper"]:
@@ -153,7 +167,15 @@ def main():
               "| actors | env steps/s | updates/s | efficiency vs ideal | learner idle | policy lag p99 |", "|---|---|---|---|---|---|"]
     for n, fig in sorted(scaling.items()):
         lines.append(f"| {n} | {fig['env_steps_per_s']:.0f} | {fig['updates_per_s']:.2f} | {fmt(out.get(f'scaling_efficiency_{n}'))} | {fig['idle_share']:.3f} | {fig['policy_lag_p99']:.0f} |")
-    lines += ["", "Ideal = the full actor step's single-core rate (above) × min(actors, cores); the learner shares the cores.", "", "## Memory (16 actors)", ""]
+    lines += ["", "Ideal = the full actor step's single-core rate (above) × min(actors, cores); the learner shares the cores.", ""]
+    if "pipeline_efficiency_16" in out:
+        step_ms = 1e3 / out["actor_steps_per_s_cpu"]
+        lines += ["## Pipeline (16 actors, cpu profile, its own T)", "",
+                  f"- learner update: {fmt(out['learner_update_ms_cpu'])} ms; actor step: {fmt(step_ms)} ms; "
+                  f"{out['pipeline_steps_per_update_16']} env steps per update (16 actors × gather_per_batch)",
+                  f"- ideal: {cores} cores / (update + steps × step) = {fmt(out['pipeline_ideal_updates_per_s_16'])} updates/s; "
+                  f"measured: {fmt(out['scaling_updates_per_s_16'])} updates/s; efficiency {fmt(out['pipeline_efficiency_16'])}", ""]
+    lines += ["## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
         lines.append(f"- `{k}`: {fmt(out.get(k))} MB")
     lines.append("")

@@ -11,13 +11,12 @@
 //!     every gather_per_batch steps: wait for a credit, cut batch_size / N slices, publish
 //! ```
 
-use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use shared::model::{Encoding, Models, Policy};
+use shared::model::{Models, Policy};
 use shared::transport::{HistoryPublisher, ProgressSubscriber, Transport, WeightsSubscriber};
 use shared::wire::{SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 use shared::Config;
@@ -25,6 +24,10 @@ use tch::Tensor;
 
 use crate::history::History;
 use crate::playroom::Playroom;
+use crate::stages::{lap, Stages, Timer};
+
+mod window;
+use window::Window;
 
 /// Counters an actor reports with every slice (cumulative since it started).
 #[derive(Debug, Default, Clone, Copy)]
@@ -101,6 +104,13 @@ pub struct ActorLoop {
     weights_state: WeightsState,
     credits: Credits,
     pub stats: ActorStats,
+    /// Env steps taken by this incarnation.
+    step: u64,
+    window: Window,
+    /// The stage timer, when timing (`actor bench`).
+    timer: Option<Timer>,
+    /// Seconds of the last contribution spent waiting for a credit (for the timer).
+    credit_waited: f64,
 }
 
 impl ActorLoop {
@@ -135,6 +145,10 @@ impl ActorLoop {
             weights_state: WeightsState::default(),
             credits: Credits::default(),
             stats: ActorStats::default(),
+            step: 0,
+            window: Window::default(),
+            timer: None,
+            credit_waited: 0.0,
         })
     }
 
@@ -148,62 +162,93 @@ impl ActorLoop {
         if !self.wait_for_weights()? {
             return Ok(());
         }
-        let mut step: u64 = 0;
-        let mut codes: VecDeque<Encoding> = VecDeque::with_capacity(3);
-        let mut actions: VecDeque<(Vec<f32>, Vec<f32>)> = VecDeque::with_capacity(2);
-        let first = self.observe(&mut codes);
-        self.history.push_frame(step, self.playroom.scene_id(), self.playroom.frame(), first, None);
-
-        while max_steps.is_none_or(|m| step < m) {
-            if self.transport.termination_requested() {
-                tracing::info!(id = self.id, step, "termination requested; actor stops");
-                break;
-            }
-            self.take_newest_weights()?;
-
-            // Act on o_t (random until the history holds two frames of this scene).
-            let prev = (codes.len() >= 2).then(|| &codes[codes.len() - 2]);
-            let action = self.policy.act(&self.models, prev, codes.back().expect("o_t encoded"));
-            let result = self.playroom.step(&action);
-            self.history.set_action(&action, &result.masked_action);
-            step += 1;
-            if result.new_scene {
-                codes.clear();
-                actions.clear();
-            } else {
-                actions.push_back((action, result.masked_action));
-                if actions.len() > 2 {
-                    actions.pop_front();
-                }
-            }
-
-            // Encode o_{t+1} once; its world-model loss needs two earlier frames of the scene.
-            let truth = self.observe(&mut codes);
-            let loss = (codes.len() == 3 && actions.len() == 2).then(|| {
-                let raw = [actions[0].0.as_slice(), actions[1].0.as_slice()];
-                let masked = [actions[0].1.as_slice(), actions[1].1.as_slice()];
-                self.models.step_loss([&codes[0], &codes[1], &codes[2]], raw, masked)
-            });
-            self.history.push_frame(step, self.playroom.scene_id(), self.playroom.frame(), truth, loss);
-            self.count(&truth);
-
-            if step % self.config.training.gather_per_batch as u64 == 0 && !self.contribute()? {
+        self.begin();
+        while max_steps.is_none_or(|m| self.step < m) {
+            if !self.step()? {
                 break;
             }
         }
         Ok(())
     }
 
-    /// Encode the current frame into the ring of the last three encodings; return its ground truth.
-    fn observe(&mut self, codes: &mut VecDeque<Encoding>) -> shared::GroundTruth {
+    /// Observe the first frame (o_0). Once, before the first `step`.
+    pub fn begin(&mut self) {
+        let first = self.observe();
+        self.history.push_frame(self.step, self.playroom.scene_id(), self.playroom.frame(), first, None);
+    }
+
+    /// One env step of the loop in this file's header; false once termination is requested. With
+    /// timing on (`start_timing`), the clock is read between the stages.
+    pub fn step(&mut self) -> Result<bool> {
+        if self.transport.termination_requested() {
+            tracing::info!(id = self.id, step = self.step, "termination requested; actor stops");
+            return Ok(false);
+        }
+        if let Some(t) = &mut self.timer {
+            t.start();
+        }
+        self.take_newest_weights()?;
+        lap(&mut self.timer, |s| &mut s.history_publish);
+
+        // Act on o_t (random until the history holds two frames of this scene).
+        let codes = &self.window.codes;
+        let prev = (codes.len() >= 2).then(|| &codes[codes.len() - 2]);
+        let action = self.policy.act(&self.models, prev, codes.back().expect("o_t encoded"));
+        lap(&mut self.timer, |s| &mut s.policy);
+        let physics = self.playroom.step_physics(&action);
+        lap(&mut self.timer, |s| &mut s.physics);
+        if physics.scene_over {
+            self.playroom.reset();
+        } else {
+            self.playroom.render();
+        }
+        lap(&mut self.timer, |s| &mut s.render);
+        self.history.set_action(&action, &physics.masked_action);
+        self.step += 1;
+        self.window.acted(action, physics.masked_action, physics.scene_over);
+        lap(&mut self.timer, |s| &mut s.history_publish);
+
+        // Encode o_{t+1} once; its world-model loss needs two earlier frames of the scene.
+        let truth = self.observe();
+        lap(&mut self.timer, |s| &mut s.encode);
+        let loss = self.window.loss(&self.models);
+        lap(&mut self.timer, |s| &mut s.world_model_loss);
+        self.history.push_frame(self.step, self.playroom.scene_id(), self.playroom.frame(), truth, loss);
+        self.count(&truth);
+
+        let go_on = self.step % self.config.training.gather_per_batch as u64 != 0 || self.contribute()?;
+        lap(&mut self.timer, |s| &mut s.history_publish);
+        if let Some(t) = &mut self.timer {
+            let waited = std::mem::take(&mut self.credit_waited);
+            t.stages.history_publish -= waited;
+            t.stages.credit_wait += waited;
+            t.finish();
+        }
+        Ok(go_on)
+    }
+
+    /// Time the stages of every step from now on (`actor bench`).
+    pub fn start_timing(&mut self) {
+        self.timer = Some(Timer::default());
+    }
+
+    /// The stages timed so far, if timing is on.
+    pub fn stages(&self) -> Option<Stages> {
+        self.timer.map(|t| t.stages)
+    }
+
+    /// This process's incarnation (the learner's credits name it).
+    pub fn incarnation(&self) -> u64 {
+        self.incarnation
+    }
+
+    /// Encode the current frame into the window; return its ground truth.
+    fn observe(&mut self) -> shared::GroundTruth {
         let p = &self.config.playroom;
         let frame = Tensor::from_slice(self.playroom.frame())
             .view([1, p.image_height as i64, p.image_width as i64, 3])
             .to_device(self.models.device());
-        codes.push_back(self.models.encode(&frame));
-        if codes.len() > 3 {
-            codes.pop_front();
-        }
+        self.window.observed(self.models.encode(&frame));
         *self.playroom.ground_truth()
     }
 
@@ -332,6 +377,7 @@ impl ActorLoop {
         self.read_credits()?;
         let waiting_since = Instant::now();
         let timeout = Duration::from_millis(self.config.transport.credit_timeout_ms);
+        let must_wait = self.in_flight() >= self.config.transport.max_in_flight as u64;
         while self.in_flight() >= self.config.transport.max_in_flight as u64 {
             if self.transport.termination_requested() {
                 return Ok(false);
@@ -352,6 +398,9 @@ impl ActorLoop {
             let _ = self.progress_listener.timed_wait(|_| {}, Duration::from_millis(100));
             self.take_newest_weights()?;
             self.read_credits()?;
+        }
+        if must_wait {
+            self.credit_waited += waiting_since.elapsed().as_secs_f64();
         }
         let header = SliceHeader {
             format_version: FORMAT_VERSION,

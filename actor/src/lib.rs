@@ -6,6 +6,7 @@ pub mod dataset;
 pub mod history;
 pub mod playroom;
 pub mod render;
+pub mod stages;
 pub mod tools;
 
 use shared::ConfigArgs;

@@ -23,7 +23,7 @@ use iceoryx2::waitset::WaitSetRunResult;
 use rand::RngCore;
 use shared::model::{SkippedUpdate, Trainer, TrainLosses};
 use shared::transport::{HistorySubscriber, ProgressPublisher, Svc, Transport, WeightsPublisher};
-use shared::wire::{ProgressHeader, SliceError, SliceLayout, FORMAT_VERSION};
+use shared::wire::{SliceError, SliceLayout};
 use shared::Config;
 
 use crate::batcher::{to_batch, Accepted, Batcher, Refused, Stats};
@@ -352,15 +352,8 @@ impl Learner {
 
     fn publish_progress(&mut self) -> Result<()> {
         let credits = self.batcher.credits();
-        let mut sample = self.ports.progress.loan_slice(credits.len()).context("loaning a progress sample")?;
-        *sample.user_header_mut() = ProgressHeader {
-            format_version: FORMAT_VERSION,
-            _pad: 0,
-            policy_version: self.policy_version(),
-            learner_incarnation: self.incarnation,
-        };
-        sample.payload_mut().copy_from_slice(&credits);
-        sample.send().context("publishing progress")?;
+        Transport::publish_progress(&self.ports.progress, self.policy_version(), self.incarnation, &credits)
+            .context("publishing progress")?;
         let _ = self.ports.progress_notifier.notify();
         Ok(())
     }

@@ -421,6 +421,21 @@ impl Transport {
         sample.write_from_slice(blob).send().map_err(|e| err(&e))
     }
 
+    /// Publish the learner's progress notice: its policy_version and incarnation, and per actor id
+    /// (incarnation, contributions done) — the credits (the learner's path, and the step bench's).
+    pub fn publish_progress(
+        publisher: &ProgressPublisher,
+        policy_version: u64,
+        learner_incarnation: u64,
+        credits: &[u64],
+    ) -> Result<usize, TransportError> {
+        let err = |e: &dyn std::fmt::Debug| TransportError::Port { service: "progress".into(), message: format!("{e:?}") };
+        let mut sample = publisher.loan_slice(credits.len()).map_err(|e| err(&e))?;
+        *sample.user_header_mut() = ProgressHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version, learner_incarnation };
+        sample.payload_mut().copy_from_slice(credits);
+        sample.send().map_err(|e| err(&e))
+    }
+
     /// Let publishers with history (weights, progress) reach subscribers that appeared since their
     /// last send; a restarted actor otherwise waits for the next update.
     pub fn deliver_history(publisher: &impl iceoryx2::port::update_connections::UpdateConnections) {

@@ -76,7 +76,11 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     put("random_policy_play_share", play);
     if args.actor_steps > 0 {
         // The targets are stated for T = 5; T = 40 is what the cpu profile trains with (and gathering needs).
-        for horizon in [5, 40] {
+        // The profile's own T first (the unsuffixed keys, what its runs step at), then the other
+        // of the paper's two horizons (keys `_t5` / `_t40`).
+        let own = config.policy.horizon;
+        let others = [5, 40].into_iter().filter(|&t| t != own);
+        for horizon in std::iter::once(own).chain(others) {
             let mut c = config.clone();
             c.policy.horizon = horizon;
             let stages = step_bench::run(&c, args.actor_steps)?;
@@ -89,7 +93,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                 100.0 * stages.network() / stages.total,
                 100.0 * stages.overhead() / stages.total
             );
-            let suffix = if horizon == 5 { String::new() } else { format!("_t{horizon}") };
+            let suffix = if horizon == own { String::new() } else { format!("_t{horizon}") };
             put(&format!("actor_steps_per_s{suffix}"), stages.steps_per_s());
             put(&format!("actor_network_share{suffix}"), stages.network() / stages.total);
             put(&format!("actor_overhead_share{suffix}"), stages.overhead() / stages.total);
