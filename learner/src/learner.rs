@@ -431,6 +431,9 @@ impl Learner {
 
     fn checkpoint(&mut self) -> Result<()> {
         self.ensure_finite_weights("checkpointing")?;
+        // Every update the checkpoint holds must have its row on disk: a crash after the
+        // checkpoint would otherwise lose buffered rows that a resume does not write again.
+        self.metrics.flush()?;
         self.sync_counters();
         let state = self.state.trainer.state_to_bytes();
         let keep = self.config.training.keep_checkpoints;

@@ -139,7 +139,8 @@ fn absurd_slices_are_refused_by_reason_and_training_stays_finite_and_resumes() {
     wait_for(LONG, "training past the checkpoint", || last(&run, "update") as u64 >= from + 10);
     let rows = metrics(&run);
     let updates = column(&rows, "update");
-    assert!(updates.windows(2).all(|w| w[1] == w[0] + 1.0), "each update once, in order: {updates:?}");
+    let errors: Vec<String> = log(&run, "learner").lines().filter(|l| l.contains("ERROR") || l.contains("error") || l.contains("resumed")).map(str::to_string).collect();
+    assert!(updates.windows(2).all(|w| w[1] == w[0] + 1.0), "each update once, in order: {updates:?}\nlearner log:\n{}", errors.join("\n"));
     let wall = column(&rows, "wall_s");
     assert!(wall.windows(2).all(|w| w[1] >= w[0]), "wall_s went back after the resume: {wall:?}");
     assert!(last(&run, "refused_counters") >= expected["counters"], "refusals survive the resume");
