@@ -5,7 +5,6 @@
 use tch::{Kind, Tensor};
 
 use super::models::{Encoding, Models};
-use super::self_model::SelfModel;
 use crate::config::Config;
 
 #[derive(Debug, Clone)]
@@ -58,8 +57,7 @@ pub fn score_candidates(models: &Models, prev: &Encoding, cur: &Encoding, candid
         let sm = &models.sm;
         let features = sm.features(&prev.sm, &cur.sm); // [1,H]
         let part = sm.feature_part(&features); // [1,H]
-        let logits = sm.forward_candidates(&part, &candidates.to_device(models.device())); // [K,T,|C|+1]
-        SelfModel::score(&logits) // [K]
+        sm.score_candidates(&part, &candidates.to_device(models.device())) // [K]
     })
 }
 

@@ -64,6 +64,26 @@ impl SelfModel {
         self.tail(&h)
     }
 
+    /// σ of K candidates sharing one state (the policy's decision): feature part [1,H], candidates
+    /// [K,A] → [K]. Equal to `score(forward_candidates(..))`; with two bins (one threshold C, every
+    /// profile) σ = Σ_i p_i(1) = Σ_i sigmoid(l_i1 − l_i0), so one difference row per head replaces
+    /// the two-logit heads and the softmax over a [K,T,2] tensor, whose inner dimension of 2 made
+    /// it the costliest part of a T = 40 decision.
+    pub fn score_candidates(&self, feature_part: &Tensor, candidates: &Tensor) -> Tensor {
+        if self.bins != 2 {
+            return Self::score(&self.forward_candidates(feature_part, candidates));
+        }
+        let action_dim = self.act0.ws.size()[1] - self.hidden;
+        let w_a = self.act0.ws.narrow(1, self.hidden, action_dim); // [H,A]
+        let h = (candidates.matmul(&w_a.tr()) + feature_part).relu(); // [K,H]
+        let h = self.act1.forward(&h).relu(); // [K,H]
+        let w = self.heads.ws.view([self.horizon, 2, self.hidden]); // [T,2,H]
+        let b = self.heads.bs.as_ref().expect("heads have a bias").view([self.horizon, 2]); // [T,2]
+        let w_diff = w.select(1, 1) - w.select(1, 0); // [T,H]
+        let b_diff = b.select(1, 1) - b.select(1, 0); // [T]
+        (h.matmul(&w_diff.tr()) + b_diff).sigmoid().sum_dim_intlist(&[1i64][..], false, Kind::Float) // [K]
+    }
+
     fn tail(&self, h: &Tensor) -> Tensor {
         let h = self.act1.forward(h).relu(); // [B,H]
         self.heads.forward(&h).view([-1, self.horizon, self.bins]) // [B,T,|C|+1]
