@@ -117,3 +117,58 @@ pub fn copy_into(targets: &[(String, Tensor)], file: &WeightsFile, prefix: &str)
     });
     Ok(())
 }
+
+/// Load a serialised file straight from `bytes` into `targets` (an actor takes every broadcast this
+/// way): the same checks and the same all-or-nothing rule as [`from_bytes`] + [`copy_into`], but
+/// without building a tensor per entry first. Entries whose names start with `ignore_prefix` (the
+/// optimiser's, in a trainer state) are skipped. `check_metadata` sees the header before anything
+/// is copied. At one load per update in each of 16 actors the tensor-by-tensor path cost 0.43 ms
+/// of every actor step in the running system (notes/issues.md, issue 14).
+pub fn load_into(
+    targets: &[(String, Tensor)],
+    bytes: &[u8],
+    ignore_prefix: &str,
+    check_metadata: impl FnOnce(&HashMap<String, String>) -> Result<(), WeightsError>,
+) -> Result<(), WeightsError> {
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
+    check_metadata(header.metadata().as_ref().unwrap_or(&HashMap::new()))?;
+    let file = SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
+    let mut source = BTreeMap::new();
+    for (name, view) in file.iter() {
+        if ignore_prefix.is_empty() || !name.starts_with(ignore_prefix) {
+            source.insert(name, view);
+        }
+    }
+    for (name, target) in targets {
+        let view = source.get(name.as_str()).ok_or_else(|| WeightsError::MissingTensor(name.clone()))?;
+        if view.dtype() != Dtype::F32 {
+            return Err(WeightsError::Dtype { name: name.clone(), found: format!("{:?}", view.dtype()) });
+        }
+        let shape: Vec<i64> = view.shape().iter().map(|&d| d as i64).collect();
+        if shape != target.size() {
+            return Err(WeightsError::Shape { name: name.clone(), expected: target.size(), found: shape });
+        }
+        // Exponent all ones is NaN or ±inf; a NaN blob of the right shapes would otherwise load.
+        let finite = view.data().chunks_exact(4).all(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) & 0x7f80_0000 != 0x7f80_0000);
+        if !finite {
+            return Err(WeightsError::NonFinite { name: name.clone() });
+        }
+    }
+    let known: std::collections::HashSet<&str> = targets.iter().map(|(n, _)| n.as_str()).collect();
+    if let Some(extra) = source.keys().find(|n| !known.contains(**n)) {
+        return Err(WeightsError::UnexpectedTensor(extra.to_string()));
+    }
+    tch::no_grad(|| {
+        for (name, target) in targets {
+            let data = source[name.as_str()].data();
+            if target.device() == Device::Cpu && target.kind() == Kind::Float && target.is_contiguous() && cfg!(target_endian = "little") {
+                // SAFETY: the target is a contiguous CPU f32 tensor of exactly this shape (checked
+                // above), so its storage holds data.len() bytes; the source is a separate buffer.
+                unsafe { std::ptr::copy_nonoverlapping(data.as_ptr(), target.data_ptr() as *mut u8, data.len()) };
+            } else {
+                target.shallow_clone().copy_(&Tensor::from_data_size(data, &target.size(), Kind::Float));
+            }
+        }
+    });
+    Ok(())
+}

@@ -278,25 +278,24 @@ impl Models {
     /// Refused weights — another format, variant or architecture, a missing, extra or misshapen
     /// tensor, a NaN or infinite value — leave the model exactly as it was.
     pub fn load_weights(&mut self, bytes: &[u8]) -> Result<(), WeightsError> {
-        let file = weights::from_bytes(bytes)?;
-        self.check_header(&file)?;
-        let without_optimiser = WeightsFile {
-            metadata: HashMap::new(),
-            tensors: file.tensors.into_iter().filter(|(n, _)| !n.starts_with(super::optim::PREFIX)).collect(),
-        };
-        weights::copy_into(&self.named_variables(), &without_optimiser, "")
+        weights::load_into(&self.named_variables(), bytes, super::optim::PREFIX, |metadata| self.check_metadata(metadata))
     }
 
     pub(crate) fn check_header(&self, file: &WeightsFile) -> Result<(), WeightsError> {
-        let format = file.meta("format")?;
+        self.check_metadata(&file.metadata)
+    }
+
+    fn check_metadata(&self, metadata: &HashMap<String, String>) -> Result<(), WeightsError> {
+        let meta = |key: &'static str| metadata.get(key).map(String::as_str).ok_or(WeightsError::MissingMetadata(key));
+        let format = meta("format")?;
         if format != weights::FORMAT {
             return Err(WeightsError::FormatVersion { expected: weights::FORMAT.into(), found: format.into() });
         }
-        let variant = file.meta("variant")?;
+        let variant = meta("variant")?;
         if variant != self.variant.name() {
             return Err(WeightsError::Variant { expected: self.variant.name().into(), found: variant.into() });
         }
-        let theirs: Architecture = serde_json::from_str(file.meta("architecture")?)
+        let theirs: Architecture = serde_json::from_str(meta("architecture")?)
             .map_err(|e| WeightsError::Architecture(format!("unreadable architecture entry: {e}")))?;
         let differences = self.architecture.differences(&theirs);
         if !differences.is_empty() {
