@@ -24,7 +24,11 @@ use tch::Tensor;
 
 use crate::history::History;
 use crate::playroom::Playroom;
-use crate::stages::{lap, Stages, Timer};
+use crate::stages::{lap, Clock, Stages, Timer};
+
+/// A running actor logs where its CPU went every this many env steps (about a minute with 16
+/// actors on two cores), so a user can see the step's parts in the system, not only in a bench.
+const STAGE_LOG_EVERY: u64 = 1000;
 
 mod window;
 use window::Window;
@@ -107,10 +111,12 @@ pub struct ActorLoop {
     /// Env steps taken by this incarnation.
     step: u64,
     window: Window,
-    /// The stage timer, when timing (`actor bench`).
+    /// The stage timer: thread CPU seconds in `run`, wall seconds under `actor bench`.
     timer: Option<Timer>,
     /// Seconds of the last contribution spent waiting for a credit (for the timer).
     credit_waited: f64,
+    /// Wall seconds spent waiting for credits since the last stage log.
+    credit_waited_logged: f64,
 }
 
 impl ActorLoop {
@@ -149,6 +155,7 @@ impl ActorLoop {
             window: Window::default(),
             timer: None,
             credit_waited: 0.0,
+            credit_waited_logged: 0.0,
         })
     }
 
@@ -163,12 +170,36 @@ impl ActorLoop {
             return Ok(());
         }
         self.begin();
+        if self.timer.is_none() {
+            self.timer = Some(Timer::new(Clock::ThreadCpu));
+        }
+        let mut log_started = Instant::now();
         while max_steps.is_none_or(|m| self.step < m) {
             if !self.step()? {
                 break;
             }
+            if self.step % STAGE_LOG_EVERY == 0 {
+                self.log_stages(log_started.elapsed().as_secs_f64());
+                log_started = Instant::now();
+            }
         }
         Ok(())
+    }
+
+    /// One line of CPU milliseconds per step by stage since the last line, and the share of wall
+    /// time spent waiting for credits (the learner behind) — then start counting afresh.
+    fn log_stages(&mut self, wall_s: f64) {
+        let Some(timer) = &mut self.timer else { return };
+        let s = timer.take();
+        let ms = |x: f64| (1e3 * x / s.steps.max(1) as f64 * 1000.0).round() / 1000.0;
+        let credit_wait_share = std::mem::take(&mut self.credit_waited_logged) / wall_s.max(1e-9);
+        tracing::info!(
+            id = self.id, steps = s.steps, cpu_ms_per_step = ms(s.total), physics = ms(s.physics), render = ms(s.render),
+            encode = ms(s.encode), policy = ms(s.policy), world_model_loss = ms(s.world_model_loss),
+            weights = ms(s.weights), history_publish = ms(s.history_publish),
+            credit_wait_share = (credit_wait_share * 1000.0).round() / 1000.0,
+            "actor step, CPU ms per step by stage"
+        );
     }
 
     /// Observe the first frame (o_0). Once, before the first `step`.
@@ -188,7 +219,7 @@ impl ActorLoop {
             t.start();
         }
         self.take_newest_weights()?;
-        lap(&mut self.timer, |s| &mut s.history_publish);
+        lap(&mut self.timer, |s| &mut s.weights);
 
         // Act on o_t (random until the history holds two frames of this scene).
         let codes = &self.window.codes;
@@ -218,18 +249,18 @@ impl ActorLoop {
 
         let go_on = self.step % self.config.training.gather_per_batch as u64 != 0 || self.contribute()?;
         lap(&mut self.timer, |s| &mut s.history_publish);
+        let waited = std::mem::take(&mut self.credit_waited);
+        self.credit_waited_logged += waited;
         if let Some(t) = &mut self.timer {
-            let waited = std::mem::take(&mut self.credit_waited);
-            t.stages.history_publish -= waited;
-            t.stages.credit_wait += waited;
+            t.credit_waited(waited);
             t.finish();
         }
         Ok(go_on)
     }
 
-    /// Time the stages of every step from now on (`actor bench`).
+    /// Time the stages of every step from now on in wall-clock seconds (`actor bench`).
     pub fn start_timing(&mut self) {
-        self.timer = Some(Timer::default());
+        self.timer = Some(Timer::new(Clock::Wall));
     }
 
     /// The stages timed so far, if timing is on.

@@ -34,7 +34,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
         .into());
     }
-    lower_priority(config.policy.nice);
+    ask_scheduler(&config.policy);
     tracing::info!(id = args.id, profile = %config.profile, variant = %config.model.variant, "actor starting");
     let mut actor = actor_loop::ActorLoop::new(config, args.id)?;
     actor.run(args.max_steps)?;
@@ -45,16 +45,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Yield the cores to the learner, the serial stage (`policy.nice` says why and what it measured).
-/// A failure only costs speed, so it is logged, not fatal.
-fn lower_priority(increment: i32) {
-    if increment == 0 {
-        return;
+/// Yield the cores to the learner, the serial stage, and take longer turns (`policy.nice` and
+/// `policy.slice_ms` say why and what each measured). A failure only costs speed, so it is logged,
+/// not fatal.
+fn ask_scheduler(policy: &shared::config::PolicyConfig) {
+    if let Err(e) = shared::sched::lower_priority(policy.nice) {
+        tracing::warn!(increment = policy.nice, "could not lower this actor's priority: {e}");
     }
-    // SAFETY: setpriority(2) on this process only; it has no memory-safety preconditions.
-    let current = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
-    let target = (current + increment).min(19);
-    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, target) } != 0 {
-        tracing::warn!(increment, "could not lower this actor's priority: {}", std::io::Error::last_os_error());
+    if let Err(e) = shared::sched::set_slice_ms(policy.slice_ms) {
+        tracing::warn!(slice_ms = policy.slice_ms, "could not set this actor's time slice: {e}");
     }
 }

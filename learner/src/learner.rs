@@ -123,6 +123,9 @@ impl Learner {
     /// that loads.
     pub fn new(config: Config, run_dir: PathBuf, resume: bool) -> Result<Learner> {
         shared::model::init_torch(config.training.threads);
+        if let Err(e) = shared::sched::set_slice_ms(config.training.slice_ms) {
+            tracing::warn!(slice_ms = config.training.slice_ms, "could not set the learner's time slice: {e}");
+        }
         tch::manual_seed(config.training.seed as i64);
         let device = shared::model::device(&config.training.device);
         let mut trainer = Trainer::new(&config, device);

@@ -54,6 +54,10 @@ pub const MAY_CHANGE_ON_RESUME: &[&str] = &[
     "evaluation.dataset_dir",
     "evaluation.record_losses",
     "transport.service_prefix",
+    // How the processes ask the scheduler for the cores: speed only, nothing computed changes.
+    "policy.nice",
+    "policy.slice_ms",
+    "training.slice_ms",
 ];
 
 /// One config value that differs between a run's config.toml and the config given now.

@@ -8,6 +8,7 @@ pub mod logging;
 pub mod transport;
 pub mod wire;
 pub mod model;
+pub mod sched;
 pub mod weights;
 
 pub use config::{Config, ConfigArgs, ConfigError, Variant};

@@ -241,6 +241,13 @@ pub struct PolicyConfig {
     /// actors fill every other cycle: 3.63 -> 4.15 updates/s on 2 cores, same run (notes/issues.md,
     /// issue 14). A machine with cores to spare loses nothing by it.
     pub nice: i32,
+    /// Time slice an actor asks the scheduler for, in ms (ours: 20; 0 keeps the kernel's default,
+    /// 1.5 ms on 2 cores; kernels before 6.12 ignore it). One contribution is 3 steps of 4–5 ms:
+    /// with the default slice each step was cut about twice and resumed with cold caches. Same
+    /// command, A/B on an idle machine: 5.26, 5.50 -> 5.78, 5.83 updates/s (1.08x); 50 and 100 ms
+    /// gained nothing over 20 (notes/issues.md, issue 14). Only the calling thread's turns get
+    /// longer; its share of the cores is still set by `nice`.
+    pub slice_ms: u32,
 }
 
 impl Default for PolicyConfig {
@@ -253,6 +260,7 @@ impl Default for PolicyConfig {
             device: "cpu".into(),
             threads: 1,
             nice: 10,
+            slice_ms: 20,
         }
     }
 }
@@ -291,6 +299,9 @@ pub struct TrainingConfig {
     pub device: String,
     /// libtorch intra-op threads for the learner.
     pub threads: usize,
+    /// Time slice the learner's training thread asks the scheduler for, in ms (0: the kernel's
+    /// default; see `policy.slice_ms`).
+    pub slice_ms: u32,
 }
 
 impl Default for TrainingConfig {
@@ -310,6 +321,7 @@ impl Default for TrainingConfig {
             seed: 0,
             device: "cpu".into(),
             threads: 1,
+            slice_ms: 0,
         }
     }
 }

@@ -112,6 +112,8 @@ fn validation_rules_name_field_and_rule() {
         ("policy.threads=0", "policy.threads", "at least 1"),
         ("policy.nice=20", "policy.nice", "0..=19"),
         ("policy.nice=-5", "policy.nice", "0..=19"),
+        ("policy.slice_ms=101", "policy.slice_ms", "1..=100"),
+        ("training.slice_ms=500", "training.slice_ms", "1..=100"),
         ("playroom.n_objects=3", "playroom.n_objects", "1 or 2"),
         ("playroom.room_size=0.0", "playroom.room_size", "positive"),
         ("playroom.room_size=1.0", "playroom.room_size", "4 × playroom.agent_radius"),

@@ -122,7 +122,8 @@ fn policy(c: &Config) -> Check {
     increasing(&p.loss_bins, "policy.loss_bins")?;
     device(&p.device, "policy.device")?;
     at_least(p.threads as u64, 1, "policy.threads")?;
-    rule((0..=19).contains(&p.nice), "policy.nice", || format!("must be a nice increment in 0..=19, got {}", p.nice))
+    rule((0..=19).contains(&p.nice), "policy.nice", || format!("must be a nice increment in 0..=19, got {}", p.nice))?;
+    rule(p.slice_ms <= 100, "policy.slice_ms", || format!("must be 0 (the kernel's default) or 1..=100 ms, got {}", p.slice_ms))
 }
 
 fn training(c: &Config) -> Check {
@@ -144,6 +145,7 @@ fn training(c: &Config) -> Check {
     positive(t.grad_clip, "training.grad_clip")?;
     at_least(t.checkpoint_every, 1, "training.checkpoint_every")?;
     at_least(t.broadcast_every, 1, "training.broadcast_every")?;
+    rule(t.slice_ms <= 100, "training.slice_ms", || format!("must be 0 (the kernel's default) or 1..=100 ms, got {}", t.slice_ms))?;
     if let Some(u) = t.max_updates {
         at_least(u, 1, "training.max_updates")?;
     }

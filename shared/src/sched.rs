@@ -1,0 +1,95 @@
+//! How a process asks the Linux scheduler for its share: a nice increment and, on kernels with
+//! EEVDF custom slices (6.12 and later), a longer time slice for the calling thread.
+//!
+//! Why: 16 actors and a learner share two cores. With the default slice (0.75 ms × (1 + log2
+//! cores) = 1.5 ms here) an actor's 4–5 ms step was cut about twice, and each actor resumed with
+//! caches another process had filled: in-system steps cost 1.5x their time alone. Both knobs only
+//! lower a process's claim or lengthen its turns, so neither needs a privilege.
+
+use std::io;
+
+/// `struct sched_attr` of sched_setattr(2), version 0 (48 bytes), which every kernel since 3.14 accepts.
+#[repr(C)]
+struct SchedAttr {
+    size: u32,
+    sched_policy: u32,
+    sched_flags: u64,
+    sched_nice: i32,
+    sched_priority: u32,
+    /// For SCHED_OTHER on 6.12+: the custom slice in nanoseconds (the kernel clamps it to 0.1–100 ms).
+    sched_runtime: u64,
+    sched_deadline: u64,
+    sched_period: u64,
+}
+
+/// Raise this process's nice value by `increment` (capped at 19); 0 leaves it alone.
+pub fn lower_priority(increment: i32) -> io::Result<()> {
+    if increment == 0 {
+        return Ok(());
+    }
+    // SAFETY: getpriority/setpriority(2) on this process only; no memory-safety preconditions.
+    let current = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+    let target = (current + increment).min(19);
+    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, target) } != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// Ask for `ms`-millisecond time slices for the calling thread, keeping its nice value; 0 leaves
+/// the kernel's default. Older kernels accept the call and ignore the slice.
+pub fn set_slice_ms(ms: u32) -> io::Result<()> {
+    if ms == 0 {
+        return Ok(());
+    }
+    // SAFETY: as above.
+    let nice = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+    let attr = SchedAttr {
+        size: std::mem::size_of::<SchedAttr>() as u32,
+        sched_policy: libc::SCHED_OTHER as u32,
+        sched_flags: 0,
+        sched_nice: nice,
+        sched_priority: 0,
+        sched_runtime: u64::from(ms) * 1_000_000,
+        sched_deadline: 0,
+        sched_period: 0,
+    };
+    // SAFETY: a valid, fully initialised sched_attr whose size field says its layout; pid 0 is
+    // the calling thread.
+    let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const SchedAttr, 0) };
+    if r != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// The calling thread's time slice in milliseconds as the kernel holds it (sched_getattr), for tests.
+pub fn slice_ms() -> io::Result<f64> {
+    let mut attr = SchedAttr {
+        size: 0, sched_policy: 0, sched_flags: 0, sched_nice: 0, sched_priority: 0,
+        sched_runtime: 0, sched_deadline: 0, sched_period: 0,
+    };
+    let size = std::mem::size_of::<SchedAttr>() as u32;
+    // SAFETY: the out-pointer is valid for `size` bytes.
+    let r = unsafe { libc::syscall(libc::SYS_sched_getattr, 0, &mut attr as *mut SchedAttr, size, 0) };
+    if r != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(attr.sched_runtime as f64 / 1e6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_thread_gets_the_slice_it_asks_for() {
+        // In a thread of its own, so the test harness's other tests keep the default.
+        std::thread::spawn(|| {
+            set_slice_ms(20).unwrap();
+            assert_eq!(slice_ms().unwrap(), 20.0);
+        })
+        .join()
+        .unwrap();
+    }
+}
