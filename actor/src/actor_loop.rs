@@ -30,6 +30,7 @@ use crate::stages::{lap, Clock, Stages, Timer};
 /// actors on two cores), so a user can see the step's parts in the system, not only in a bench.
 const STAGE_LOG_EVERY: u64 = 1000;
 
+mod seeds;
 mod window;
 use window::Window;
 
@@ -121,7 +122,8 @@ pub struct ActorLoop {
 
 impl ActorLoop {
     pub fn new(config: Config, id: u32) -> Result<ActorLoop> {
-        let seed = config.training.seed.wrapping_add(u64::from(id));
+        // Until the first weights say where the run stands (`begin` reseeds from there).
+        let seed = seeds::scene_seed(config.training.seed, id, 0);
         shared::model::init_torch(config.policy.threads);
         tch::manual_seed(seed as i64);
         let device = shared::model::device(&config.policy.device);
@@ -202,8 +204,14 @@ impl ActorLoop {
         );
     }
 
-    /// Observe the first frame (o_0). Once, before the first `step`.
+    /// Start the scene stream where the run stands, observe the first frame (o_0). Once, after the
+    /// first weights and before the first `step`.
     pub fn begin(&mut self) {
+        let version = self.weights_state.policy_version.unwrap_or(0);
+        let seed = seeds::scene_seed(self.config.training.seed, self.id, version);
+        self.playroom.reseed(seed);
+        tch::manual_seed(seed as i64);
+        tracing::info!(id = self.id, policy_version = version, scene_seed = seed, "first scene");
         let first = self.observe();
         self.history.push_frame(self.step, self.playroom.scene_id(), self.playroom.frame(), first, None);
     }

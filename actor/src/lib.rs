@@ -16,7 +16,7 @@ use shared::ConfigArgs;
 pub struct RunArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
-    /// This actor's index, 0-based; seeds its playroom (training.seed + id) and names it to the learner.
+    /// This actor's index, 0-based; seeds its playroom (with training.seed and where the run stands) and names it to the learner.
     #[arg(long, default_value_t = 0)]
     pub id: u32,
     /// Stop after this many env steps (default: run until SIGTERM or Ctrl-C).

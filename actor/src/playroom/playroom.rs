@@ -143,6 +143,14 @@ impl Playroom {
         StepResult { masked_action: physics.masked_action, new_scene: physics.scene_over }
     }
 
+    /// Draw scenes from `seed` from now on, beginning with a new first scene (scene id 0).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.scene_id = 0;
+        self.start_scene().expect("shape hulls were built at construction");
+        self.render();
+    }
+
     /// A new scene now.
     pub fn reset(&mut self) {
         self.scene_id += 1;

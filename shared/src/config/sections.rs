@@ -293,7 +293,8 @@ pub struct TrainingConfig {
     pub broadcast_every: u64,
     /// Stop after this many updates; absent means run until stopped.
     pub max_updates: Option<u64>,
-    /// Base seed; actor k uses seed + k.
+    /// Base seed: the learner's initialisation, and with the actor id and the policy_version an
+    /// actor starts at, every actor's scenes (actor/src/actor_loop/seeds.rs).
     pub seed: u64,
     /// Device for the learner's models: `cpu`, `cuda` or `cuda:N`.
     pub device: String,
