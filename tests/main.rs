@@ -2,6 +2,7 @@
 //! smoke profile. Tests that start `actor`/`learner` processes use the release binaries that
 //! `scripts/test.sh` builds (via scripts/setup.sh) and fail with a clear message when they are missing.
 
+mod campaign;
 mod cli;
 mod launcher;
 mod hostile;

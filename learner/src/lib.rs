@@ -3,6 +3,7 @@
 
 pub mod batcher;
 pub mod calibrate;
+pub mod campaign;
 pub mod checkpoint;
 pub mod export;
 pub mod launch;

@@ -30,6 +30,8 @@ enum Command {
     Report(learner::report::ReportArgs),
     /// Write a checkpoint's weights as plain safetensors (for `actor selfpred` and PyTorch).
     Export(learner::export::ExportArgs),
+    /// Train every run of a plan file to its updates, resuming, evaluate, rebuild the report.
+    Campaign(learner::campaign::CampaignArgs),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Calibrate(args) => learner::calibrate::calibrate(&args).map(|_| ()),
         Command::Validate(args) => learner::validation::validate(&args).map(|_| ()),
         Command::Report(args) => learner::report::report(&args),
+        Command::Campaign(args) => learner::campaign::campaign(&args),
     };
     shared::exit_code(result)
 }

@@ -161,6 +161,7 @@ impl Validator {
 
     /// Evaluate and write the figures: a `validation.csv` row and TensorBoard scalars.
     pub fn run(&self, models: &Models, update: u64, metrics: Option<&mut Metrics>) -> Result<Validation> {
+        let started = std::time::Instant::now();
         let v = self.evaluate(models, update);
         self.append(&v).with_context(|| format!("writing {}", self.csv.display()))?;
         if let Some(metrics) = metrics {
@@ -168,7 +169,7 @@ impl Validator {
         }
         tracing::info!(
             update, easy_loss = v.easy.loss, hard_loss = v.hard.loss, f_acc_hard = v.hard.accuracy.force,
-            tau_acc_hard = v.hard.accuracy.torque, "validation"
+            tau_acc_hard = v.hard.accuracy.torque, seconds = started.elapsed().as_secs_f64(), "validation"
         );
         Ok(v)
     }

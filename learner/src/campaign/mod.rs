@@ -1,0 +1,216 @@
+//! `learner campaign`: train every run of a plan to its number of updates, evaluate what changed,
+//! rebuild the report — and, interrupted at any point, carry on where it stopped when run again.
+//!
+//! ```text
+//! load and check the plan (every run's config resolves)
+//! make the held-out datasets if they are missing (they are regenerated from their seed)
+//! for each run, in plan order:
+//!     while it is short of its updates: `learner launch` it (resuming from its checkpoint)
+//!     once trained: probe the final encoder, export its weights, keep only the newest checkpoint
+//!     rebuild the campaign's report
+//! ```
+//! Each step is a child process of this binary (`learner launch`, `probe`, …), so the campaign
+//! holds no model and a crash of one step loses only that step.
+
+mod plan;
+mod progress;
+
+use std::path::{Path, PathBuf};
+use std::os::unix::process::CommandExt;
+use std::process::{Child, Command};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+
+pub use plan::{LoadedPlan, Plan, PlanError, RunPlan};
+pub use progress::RunState;
+
+#[derive(Debug, clap::Args)]
+pub struct CampaignArgs {
+    /// The plan file.
+    #[arg(long, value_name = "FILE", default_value = "results/cpu/campaign.toml")]
+    pub plan: PathBuf,
+    /// Print where the campaign stands and exit.
+    #[arg(long)]
+    pub status: bool,
+    /// Stop cleanly after this many minutes (the running step is interrupted and checkpoints), so a
+    /// session can end with its runs resumable.
+    #[arg(long, value_name = "M")]
+    pub minutes: Option<f64>,
+    /// Actor processes per run (default: each run's training.actors).
+    #[arg(long, value_name = "N")]
+    pub actors: Option<usize>,
+    /// Train only; leave evaluation and the report for a later call.
+    #[arg(long)]
+    pub skip_eval: bool,
+}
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+pub fn campaign(args: &CampaignArgs) -> Result<()> {
+    let plan = LoadedPlan::load(&args.plan).map_err(|e| shared::UsageError(e.to_string()))?;
+    let states = || plan.plan.runs.iter().map(|r| RunState::read(&plan, r)).collect::<Vec<_>>();
+    print!("{}", progress::table(&states()));
+    if args.status {
+        return Ok(());
+    }
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+    let deadline = args.minutes.map(|m| Instant::now() + Duration::from_secs_f64(60.0 * m));
+    let steps = Steps { exe: std::env::current_exe().context("finding this binary")?, deadline };
+    if !args.skip_eval {
+        steps.datasets(&plan.plan.config)?;
+    }
+    for (run, config) in plan.plan.runs.iter().zip(&plan.configs) {
+        let dir = plan.run_dir(run);
+        let mut state = RunState::read(&plan, run);
+        while !state.trained() {
+            if steps.should_stop() {
+                return stopped(&states());
+            }
+            println!("==> training {} ({}, seed {}) from {} to {} updates in {}", run.name, run.variant, run.seed, state.done, run.updates, dir.display());
+            steps.train(&plan, run, config, &dir, args.actors)?;
+            let before = state.done;
+            state = RunState::read(&plan, run);
+            if steps.should_stop() {
+                return stopped(&states());
+            }
+            if state.done <= before && !state.trained() {
+                bail!("{}: `learner launch` ended without progress ({} updates); see {}", run.name, state.done, dir.join("logs").display());
+            }
+        }
+        if !args.skip_eval && !state.evaluated {
+            if steps.should_stop() {
+                return stopped(&states());
+            }
+            println!("==> evaluating {} at {} updates", run.name, state.done);
+            steps.evaluate(&dir)?;
+            prune_to_newest(&dir.join("checkpoints"));
+            steps.report(&plan)?;
+        }
+    }
+    print!("{}", progress::table(&states()));
+    Ok(())
+}
+
+fn stopped(states: &[RunState]) -> Result<()> {
+    println!("==> campaign stopped; run the same command again to continue");
+    print!("{}", progress::table(states));
+    Ok(())
+}
+
+/// Keep only the newest checkpoint of a trained run: what a later session needs to continue it
+/// (e.g. to a higher target), at 2.5 MB per run on the cpu profile.
+fn prune_to_newest(dir: &Path) {
+    for old in crate::checkpoint::list(dir).into_iter().skip(1) {
+        let _ = std::fs::remove_file(old);
+    }
+}
+
+/// Start a step that stops cleanly (SIGINT: a launch checkpoints) if the campaign dies, even by
+/// SIGKILL; spawned from the main thread, which lives as long as the campaign (PR_SET_PDEATHSIG
+/// fires when the forking thread exits).
+fn spawn(mut cmd: Command) -> std::io::Result<Child> {
+    // SAFETY: prctl is async-signal-safe and the closure allocates nothing.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGINT as libc::c_ulong, 0, 0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd.spawn()
+}
+
+/// The child processes of a campaign.
+struct Steps {
+    exe: PathBuf,
+    deadline: Option<Instant>,
+}
+
+impl Steps {
+    fn should_stop(&self) -> bool {
+        INTERRUPTED.load(Ordering::SeqCst) || self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    fn train(&self, plan: &LoadedPlan, run: &RunPlan, config: &shared::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
+        let mut cmd = Command::new(&self.exe);
+        cmd.arg("launch").arg("--config").arg(&plan.plan.config).arg("--run-dir").arg(dir);
+        if crate::run_dir::holds_run(dir).map_err(|e| anyhow::anyhow!("{e}"))?.is_some() {
+            cmd.arg("--resume");
+        }
+        for set in plan.plan.sets_for(run) {
+            cmd.arg("--set").arg(set);
+        }
+        let actors = actors.unwrap_or(config.training.actors);
+        cmd.arg("--set").arg(format!("training.actors={actors}"));
+        self.wait(spawn(cmd).context("starting `learner launch`")?, "learner launch")
+    }
+
+    /// Probe the final encoder (probe.json records the checkpoint) and export its weights.
+    fn evaluate(&self, dir: &Path) -> Result<()> {
+        for step in ["probe", "export"] {
+            let mut cmd = Command::new(&self.exe);
+            cmd.arg(step).arg("--run-dir").arg(dir);
+            self.wait(spawn(cmd).with_context(|| format!("starting `learner {step}`"))?, step)?;
+            if self.should_stop() {
+                bail!("interrupted during `learner {step}`; run the campaign again to redo it");
+            }
+        }
+        Ok(())
+    }
+
+    fn report(&self, plan: &LoadedPlan) -> Result<()> {
+        let dirs: Vec<PathBuf> = plan.plan.runs.iter().map(|r| plan.run_dir(r)).filter(|d| d.join(crate::metrics::CSV).exists()).collect();
+        let out = plan.path.parent().unwrap_or(Path::new(".")).join(&plan.plan.runs_dir);
+        let mut cmd = Command::new(&self.exe);
+        cmd.arg("report").arg("--out").arg(&out).arg("--command").arg(format!("learner campaign --plan {}", plan.path.display()));
+        for d in dirs {
+            cmd.arg("--run-dir").arg(d);
+        }
+        self.wait(spawn(cmd).context("starting `learner report`")?, "report")
+    }
+
+    /// The held-out datasets of the profile, made once (about ten minutes on the cpu profile).
+    fn datasets(&self, profile: &Path) -> Result<()> {
+        let config = shared::Config::load(profile, &[])?;
+        let dir = PathBuf::from(&config.evaluation.dataset_dir);
+        if dir.join("id_easy/manifest.json").exists() && dir.join("recognition/manifest.json").exists() {
+            return Ok(());
+        }
+        println!("==> making the held-out datasets in {} (from evaluation.dataset_seed)", dir.display());
+        let actor = self.exe.with_file_name("actor");
+        let mut cmd = Command::new(&actor);
+        cmd.arg("dataset").arg("--config").arg(profile);
+        self.wait(spawn(cmd).with_context(|| format!("starting {} dataset", actor.display()))?, "actor dataset")
+    }
+
+    /// Wait for a child; on an interrupt or the deadline, pass SIGINT on (the child stops cleanly:
+    /// `learner launch` checkpoints) and wait for it to exit.
+    fn wait(&self, mut child: Child, what: &str) -> Result<()> {
+        let mut signalled = false;
+        loop {
+            if let Some(status) = child.try_wait()? {
+                if !status.success() && !signalled {
+                    bail!("`{what}` failed ({status})");
+                }
+                return Ok(());
+            }
+            if self.should_stop() && !signalled {
+                // SAFETY: kill(2) on our own child's pid.
+                unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+                signalled = true;
+            }
+            std::thread::sleep(Duration::from_millis(250));
+        }
+    }
+}

@@ -1,0 +1,173 @@
+//! The plan of a campaign (`results/<profile>/campaign.toml`): which runs to train, each to a
+//! number of updates, so a faster machine finishes sooner and every agent is compared at the same
+//! training. The plan, the run directories and the report are the campaign's record.
+//!
+//! ```toml
+//! config = "configs/cpu.toml"      # the profile every run starts from (from the repository root)
+//! runs_dir = "campaign"            # run directories, next to the plan: campaign/<name>
+//! set = []                         # overrides for every run
+//!
+//! [[run]]
+//! name = "ID-SP-s0"
+//! variant = "ID-SP"
+//! seed = 0
+//! updates = 15000
+//! set = []                         # overrides for this run only
+//! why = "the central pair, seed 0"
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use shared::{Config, ConfigError};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// The profile every run starts from, relative to the working directory (the repository root).
+    pub config: PathBuf,
+    /// Where the run directories go, relative to the plan file's folder.
+    pub runs_dir: PathBuf,
+    /// Overrides applied to every run, before the run's own.
+    #[serde(default)]
+    pub set: Vec<String>,
+    #[serde(rename = "run", default)]
+    pub runs: Vec<RunPlan>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunPlan {
+    /// The run directory's name: letters, digits, `-`, `_`, `.`.
+    pub name: String,
+    /// ID-SP, LF-SP, ID-RP, IDRW-SP or IDRW-RP.
+    pub variant: String,
+    /// `training.seed`: the learner's initialisation and every actor's scenes.
+    pub seed: u64,
+    /// Train until the learner has done this many updates.
+    pub updates: u64,
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// Why the run is in the plan (shown in the status and the report).
+    #[serde(default)]
+    pub why: String,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("reading the plan {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("plan {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("plan {path}, run `{run}`: {message}")]
+    Run { path: PathBuf, run: String, message: String },
+    #[error("plan {path}, run `{run}`: {source}")]
+    Config { path: PathBuf, run: String, source: ConfigError },
+}
+
+/// A loaded plan: where it lives, and each run's resolved config, checked before anything runs.
+#[derive(Debug, Clone)]
+pub struct LoadedPlan {
+    pub path: PathBuf,
+    pub plan: Plan,
+    pub configs: Vec<Config>,
+}
+
+impl LoadedPlan {
+    pub fn load(path: &Path) -> Result<LoadedPlan, PlanError> {
+        let text = std::fs::read_to_string(path).map_err(|source| PlanError::Read { path: path.into(), source })?;
+        let plan: Plan = toml::from_str(&text).map_err(|e| PlanError::Parse { path: path.into(), message: e.to_string() })?;
+        if plan.runs.is_empty() {
+            return Err(PlanError::Parse { path: path.into(), message: "lists no [[run]]".into() });
+        }
+        let mut configs = Vec::new();
+        for (i, run) in plan.runs.iter().enumerate() {
+            let refuse = |message: String| PlanError::Run { path: path.into(), run: run.name.clone(), message };
+            if run.name.is_empty() || !run.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) || run.name.starts_with('.') {
+                return Err(refuse("name must be letters, digits, '-', '_' or '.', not starting with '.'".into()));
+            }
+            if plan.runs[..i].iter().any(|r| r.name == run.name) {
+                return Err(refuse("name is used by an earlier run".into()));
+            }
+            if run.updates == 0 {
+                return Err(refuse("updates must be at least 1".into()));
+            }
+            let config = Config::load(&plan.config, &plan.sets_for(run))
+                .map_err(|source| PlanError::Config { path: path.into(), run: run.name.clone(), source })?;
+            configs.push(config);
+        }
+        Ok(LoadedPlan { path: path.into(), plan, configs })
+    }
+
+    /// The run directory of `run`.
+    pub fn run_dir(&self, run: &RunPlan) -> PathBuf {
+        self.path.parent().unwrap_or(Path::new(".")).join(&self.plan.runs_dir).join(&run.name)
+    }
+}
+
+impl Plan {
+    /// Every override of `run`, in order: the campaign's own, the plan's, the run's.
+    pub fn sets_for(&self, run: &RunPlan) -> Vec<String> {
+        let mut sets = vec![
+            format!("model.variant={}", toml_string(&run.variant)),
+            format!("training.seed={}", run.seed),
+            format!("training.max_updates={}", run.updates),
+            // Two, so a resume can fall back one; the campaign keeps only the newest when a run is done.
+            "training.keep_checkpoints=2".to_string(),
+            // Its own services, so a stray process of another run can never feed this one.
+            format!("transport.service_prefix={}", toml_string(&format!("playroom-campaign-{}", run.name))),
+        ];
+        sets.extend(self.set.iter().cloned());
+        sets.extend(run.set.iter().cloned());
+        sets
+    }
+}
+
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write_plan(body: &str) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("campaign.toml");
+        let profile = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
+        std::fs::write(&path, format!("config = {profile:?}\nruns_dir = \"campaign\"\n{body}")).unwrap();
+        (dir, path)
+    }
+
+    const RUN: &str = "[[run]]\nname = \"ID-SP-s1\"\nvariant = \"ID-SP\"\nseed = 1\nupdates = 20\n";
+
+    #[test]
+    fn a_plan_resolves_every_run_to_its_variant_seed_and_target() {
+        let (dir, path) = write_plan(&format!("{RUN}\n[[run]]\nname = \"ID-RP-s0\"\nvariant = \"ID-RP\"\nseed = 0\nupdates = 30\nset = [\"policy.beta=2.0\"]\n"));
+        let plan = LoadedPlan::load(&path).unwrap();
+        assert_eq!(plan.configs.len(), 2);
+        let (a, b) = (&plan.configs[0], &plan.configs[1]);
+        assert_eq!((a.model.variant.name(), a.training.seed, a.training.max_updates), ("ID-SP", 1, Some(20)));
+        assert_eq!((b.model.variant.name(), b.training.seed, b.training.max_updates, b.policy.beta), ("ID-RP", 0, Some(30), 2.0));
+        assert_ne!(a.transport.service_prefix, b.transport.service_prefix, "each run has services of its own");
+        assert_eq!(plan.run_dir(&plan.plan.runs[1]), dir.path().join("campaign/ID-RP-s0"));
+    }
+
+    #[test]
+    fn a_bad_plan_names_what_is_wrong() {
+        let cases = [
+            ("", "no [[run]]"),
+            (&format!("{RUN}{RUN}") as &str, "used by an earlier run"),
+            ("[[run]]\nname = \"../x\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\n", "name must be"),
+            ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 0\n", "updates must be at least 1"),
+            ("[[run]]\nname = \"a\"\nvariant = \"XX-SP\"\nseed = 0\nupdates = 1\n", "model.variant"),
+            ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"policy.beta=-1\"]\n", "policy.beta"),
+            ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nminutes = 3\n", "unknown field `minutes`"),
+        ];
+        for (body, expected) in cases {
+            let (_dir, path) = write_plan(body);
+            let err = LoadedPlan::load(&path).unwrap_err().to_string();
+            assert!(err.contains(expected), "{body:?}: {err}");
+        }
+    }
+}

@@ -1,0 +1,78 @@
+//! `learner campaign` as a session meets it: interrupted part-way, run again, it carries on — each
+//! run resumed from its checkpoint, into new scenes — until every run has its updates.
+
+use std::process::Stdio;
+use std::time::Duration;
+
+use crate::util::*;
+
+const LONG: Duration = Duration::from_secs(300);
+
+fn plan(dir: &std::path::Path) -> std::path::PathBuf {
+    let path = dir.join("campaign.toml");
+    let body = format!(
+        "config = {:?}\nruns_dir = \"campaign\"\nset = [\"transport.service_prefix=\\\"it-campaign\\\"\"]\n\n\
+         [[run]]\nname = \"A\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 150\n\n\
+         [[run]]\nname = \"B\"\nvariant = \"ID-RP\"\nseed = 1\nupdates = 6\n",
+        smoke_config()
+    );
+    std::fs::write(&path, body).unwrap();
+    path
+}
+
+fn campaign(plan: &std::path::Path, extra: &[&str]) -> std::process::Command {
+    let mut c = command("learner");
+    c.arg("campaign").arg("--plan").arg(plan).arg("--skip-eval").args(extra).stdin(Stdio::null());
+    c
+}
+
+fn newest_checkpoint(run: &std::path::Path) -> u64 {
+    learner::checkpoint::list(&run.join("checkpoints")).first().and_then(|p| learner::checkpoint::version_of(p)).unwrap_or(0)
+}
+
+#[test]
+fn an_interrupted_campaign_resumes_every_run_into_new_scenes_until_each_has_its_updates() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let plan = plan(dir.path());
+    let (a, b) = (dir.path().join("campaign/A"), dir.path().join("campaign/B"));
+
+    // Interrupted while training A, as a session's end would.
+    let mut first = campaign(&plan, &[]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    wait_for(LONG, "A to checkpoint part-way", || newest_checkpoint(&a) >= 5);
+    signal(first.id(), "INT");
+    assert!(wait_exit(&mut first, LONG).success(), "an interrupted campaign exits 0");
+    let stopped_at = newest_checkpoint(&a);
+    assert!((5..150).contains(&stopped_at), "A stopped part-way, at {stopped_at}");
+    assert!(!b.exists(), "B had not started");
+
+    // Run again: A goes on from its checkpoint, then B trains.
+    let (code, out) = output(&mut campaign(&plan, &[]));
+    assert_eq!(code, 0, "{out}");
+    assert!(newest_checkpoint(&a) >= 150 && newest_checkpoint(&b) >= 6, "{out}");
+    let updates = column(&metrics(&a), "update");
+    assert!(updates.windows(2).all(|w| w[1] > w[0]), "A's metrics continue, never start over: {updates:?}");
+    assert_eq!(updates.first(), Some(&1.0));
+
+    // The resumed actors began where the run stood, in scenes of their own.
+    let starts = log_events(&log(&a, "actor-0"), "first scene");
+    assert_eq!(starts.len(), 2, "one start per session: {starts:?}");
+    assert_eq!(field(&starts[0], "policy_version"), 0);
+    assert!(field(&starts[1], "policy_version") > 0, "{starts:?}");
+    assert_ne!(starts[0]["scene_seed"], starts[1]["scene_seed"], "a resumed actor must not replay its first scenes");
+
+    let (code, status) = output(&mut campaign(&plan, &["--status"]));
+    assert_eq!(code, 0);
+    assert!(status.contains("150 / 150") && status.contains("6 / 6"), "{status}");
+}
+
+#[test]
+fn a_plan_with_a_bad_run_is_refused_before_anything_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("campaign.toml");
+    std::fs::write(&path, format!("config = {:?}\nruns_dir = \"c\"\n[[run]]\nname = \"x\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 5\nset = [\"policy.beta=-1\"]\n", smoke_config())).unwrap();
+    let (code, out) = output(&mut campaign(&path, &[]));
+    assert_eq!(code, 2, "{out}");
+    assert!(out.contains("run `x`") && out.contains("policy.beta"), "{out}");
+    assert!(!dir.path().join("c").exists(), "nothing was written");
+}
