@@ -78,9 +78,12 @@ pub fn table(states: &[RunState]) -> String {
         "campaign: {done} of {} runs done; {total_done} of {total} updates; about {hours:.1} h left at {rate:.1} updates/s\n",
         states.len()
     ));
+    let width = states.iter().map(|s| s.name.len()).max().unwrap_or(0);
     for s in states {
         let rate = s.rate.map_or(String::new(), |r| format!("{r:.2} updates/s"));
-        out.push_str(&format!("  {:<14} {:>7} / {:<7} {:<26} {rate}\n", s.name, s.done.min(s.target), s.target, s.word()));
+        let line = format!("  {:<width$} {:>7} / {:<7} {:<26} {rate}", s.name, s.done.min(s.target), s.target, s.word());
+        out.push_str(line.trim_end());
+        out.push('\n');
     }
     match states.iter().find(|s| !(s.trained() && s.evaluated)) {
         Some(next) => out.push_str(&format!("next: {} ({})\n", next.name, next.word())),
