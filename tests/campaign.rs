@@ -76,3 +76,44 @@ fn a_plan_with_a_bad_run_is_refused_before_anything_starts() {
     assert!(out.contains("run `x`") && out.contains("policy.beta"), "{out}");
     assert!(!dir.path().join("c").exists(), "nothing was written");
 }
+
+#[test]
+fn a_trained_run_is_evaluated_once_and_keeps_only_its_newest_checkpoint() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let path = dir.path().join("campaign.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "config = {:?}\nruns_dir = \"campaign\"\nset = [\"transport.service_prefix=\\\"it-campaign-eval\\\"\", \"evaluation.dataset_dir=\\\"{}\\\"\"]\n\
+             [[run]]\nname = \"A\"\nvariant = \"ID-SP\"\nseed = 3\nupdates = 12\n",
+            smoke_config(),
+            data.display()
+        ),
+    )
+    .unwrap();
+    let (code, out) = output(&mut campaign_with_eval(&path));
+    assert_eq!(code, 0, "{out}");
+    let run = dir.path().join("campaign/A");
+    assert!(data.join("id_easy/manifest.json").exists(), "the campaign made the held-out datasets:\n{out}");
+    let probe: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("probe.json")).unwrap()).unwrap();
+    assert!(probe["policy_version"].as_u64().unwrap() >= 12, "probed at the final checkpoint: {}", probe["policy_version"]);
+    assert!(run.join("weights.safetensors").exists());
+    assert_eq!(learner::checkpoint::list(&run.join("checkpoints")).len(), 1, "only the newest checkpoint is kept");
+    let report = std::fs::read_to_string(dir.path().join("campaign/report.md")).unwrap();
+    assert!(report.contains("A (ID-SP, seed 3)"), "{report}");
+    assert!(dir.path().join("campaign/figures/wm_loss.png").exists());
+
+    // Nothing is left to do: a second call trains and evaluates nothing.
+    let (code, again) = output(&mut campaign_with_eval(&path));
+    assert_eq!(code, 0, "{again}");
+    assert!(!again.contains("==> training") && !again.contains("==> evaluating"), "{again}");
+    assert!(again.contains("1 of 1 runs done"), "{again}");
+}
+
+fn campaign_with_eval(plan: &std::path::Path) -> std::process::Command {
+    let mut c = command("learner");
+    c.arg("campaign").arg("--plan").arg(plan).stdin(Stdio::null());
+    c
+}

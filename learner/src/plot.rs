@@ -1,7 +1,8 @@
 //! `learner plot`: the training curves of SPEC §7 as PNGs, several runs per figure — WM training loss,
 //! play-state frequency, for 2-object runs the 2-object frequency and mean agent–object distance, and
 //! the easy/hard validation losses when `validation.csv` exists. Like the paper's figures, each run is
-//! a light unsmoothed curve under its moving average.
+//! a light unsmoothed curve under its moving average; several seeds of one variant are thin lines
+//! (each seed's moving average) around their mean, drawn bold.
 //!
 //! Text is drawn with plotters' `ab_glyph` backend from a TrueType file read at run time (DejaVu Sans
 //! from Debian's fonts-dejavu-core, or `$PLAYROOM_FONT`), so no fontconfig is linked.
@@ -95,6 +96,7 @@ impl Table {
 
 /// One run's curves and how it is labelled.
 struct Run {
+    /// The variant: runs of one variant (its seeds) are drawn as one group.
     label: String,
     n_objects: usize,
     metrics: Table,
@@ -105,6 +107,42 @@ struct Run {
 struct Series {
     label: String,
     points: Vec<(f64, f64)>,
+}
+
+/// The curves of one variant: one run, or its seeds.
+struct Group {
+    label: String,
+    members: Vec<Series>,
+}
+
+/// Curves grouped by label, in order of first appearance.
+fn groups(curves: Vec<Series>) -> Vec<Group> {
+    let mut out: Vec<Group> = Vec::new();
+    for s in curves {
+        match out.iter_mut().find(|g| g.label == s.label) {
+            Some(g) => g.members.push(s),
+            None => out.push(Group { label: s.label.clone(), members: vec![s] }),
+        }
+    }
+    out
+}
+
+/// The mean of several smoothed curves at the updates every one of them has.
+fn mean_curve(curves: &[Vec<(f64, f64)>]) -> Vec<(f64, f64)> {
+    let mut at: std::collections::BTreeMap<i64, (f64, usize)> = std::collections::BTreeMap::new();
+    for c in curves {
+        for &(x, y) in c {
+            let e = at.entry(x.round() as i64).or_insert((0.0, 0));
+            (e.0, e.1) = (e.0 + y, e.1 + 1);
+        }
+    }
+    at.into_iter().filter(|(_, (_, n))| *n == curves.len()).map(|(x, (sum, n))| (x as f64, sum / n as f64)).collect()
+}
+
+fn smoothed(s: &Series, window: Option<usize>) -> Vec<(f64, f64)> {
+    let ys: Vec<f64> = s.points.iter().map(|p| p.1).collect();
+    let smooth = moving_average(&ys, window.unwrap_or(ys.len() / 50).max(1));
+    s.points.iter().map(|p| p.0).zip(smooth).collect()
 }
 
 fn series(label: &str, table: &Table, x: &str, y: &str) -> Option<Series> {
@@ -165,15 +203,22 @@ fn draw(path: &Path, title: &str, y_label: &str, curves: &[Series], window: Opti
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(|e| fail(e.to_string()))?;
-    for (i, s) in curves.iter().enumerate() {
+    for (i, g) in groups(curves.iter().map(|c| Series { label: c.label.clone(), points: c.points.clone() }).collect()).iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
-        chart.draw_series(LineSeries::new(s.points.iter().copied(), color.mix(0.25))).map_err(|e| fail(e.to_string()))?;
-        let ys: Vec<f64> = s.points.iter().map(|p| p.1).collect();
-        let smooth = moving_average(&ys, window.unwrap_or(ys.len() / 50).max(1));
+        let (bold, label) = if let [only] = g.members.as_slice() {
+            chart.draw_series(LineSeries::new(only.points.iter().copied(), color.mix(0.25))).map_err(|e| fail(e.to_string()))?;
+            (smoothed(only, window), g.label.clone())
+        } else {
+            let each: Vec<Vec<(f64, f64)>> = g.members.iter().map(|m| smoothed(m, window)).collect();
+            for c in &each {
+                chart.draw_series(LineSeries::new(c.iter().copied(), color.mix(0.45).stroke_width(1))).map_err(|e| fail(e.to_string()))?;
+            }
+            (mean_curve(&each), format!("{} (mean of {} seeds)", g.label, g.members.len()))
+        };
         chart
-            .draw_series(LineSeries::new(s.points.iter().map(|p| p.0).zip(smooth), color.stroke_width(3)))
+            .draw_series(LineSeries::new(bold, color.stroke_width(3)))
             .map_err(|e| fail(e.to_string()))?
-            .label(s.label.as_str())
+            .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
     }
     chart
@@ -203,14 +248,8 @@ fn read_run(dir: &Path) -> Result<Run> {
 /// Entry point of `learner plot`; returns the PNGs written.
 pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
     register_font()?;
-    let mut runs: Vec<Run> = args.run_dirs.iter().map(|d| read_run(d)).collect::<Result<_>>()?;
-    // Two runs of one variant get their directory names too, or the legend could not tell them apart.
-    let labels: Vec<String> = runs.iter().map(|r| r.label.clone()).collect();
-    for (run, dir) in runs.iter_mut().zip(&args.run_dirs) {
-        if labels.iter().filter(|l| **l == run.label).count() > 1 {
-            run.label = format!("{} ({})", run.label, dir.file_name().map_or(dir.display().to_string(), |n| n.to_string_lossy().into()));
-        }
-    }
+    // Runs of one variant share a colour and a legend entry: their seeds around their mean.
+    let runs: Vec<Run> = args.run_dirs.iter().map(|d| read_run(d)).collect::<Result<_>>()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
 
     let mut figures: Vec<(&str, &str, &str, Vec<Series>)> = Vec::new();
@@ -307,6 +346,19 @@ mod tests {
         for p in &written {
             assert!(is_nonblank_png(p), "{} is empty or blank", p.display());
         }
+    }
+
+    #[test]
+    fn seeds_of_a_variant_are_one_group_drawn_around_their_mean() {
+        let curve = |label: &str, ys: &[f64]| Series { label: label.into(), points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect() };
+        let g = groups(vec![curve("ID-SP", &[1.0, 2.0]), curve("ID-RP", &[0.0]), curve("ID-SP", &[3.0, 4.0, 5.0])]);
+        assert_eq!(g.iter().map(|g| (g.label.as_str(), g.members.len())).collect::<Vec<_>>(), [("ID-SP", 2), ("ID-RP", 1)]);
+        let mean = mean_curve(&[g[0].members[0].points.clone(), g[0].members[1].points.clone()]);
+        assert_eq!(mean, vec![(0.0, 2.0), (1.0, 3.0)], "only the updates both seeds have");
+        let root = tempfile::tempdir().unwrap();
+        let seeds: Vec<PathBuf> = (0..3).map(|k| run_dir(root.path(), &format!("s{k}"), "ID-SP", 1, 0.4 + 0.05 * k as f64)).collect();
+        let written = plot(&PlotArgs { run_dirs: seeds, out: root.path().join("plots"), smooth: None }).unwrap();
+        assert!(written.iter().all(|p| is_nonblank_png(p)));
     }
 
     #[test]

@@ -34,7 +34,11 @@ pub struct ReportArgs {
 /// One variant run, as report.json holds it (units as in Table 1; None where not measured).
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RunFigures {
+    /// The run directory's name (e.g. `ID-SP-s1` in a campaign).
+    pub name: String,
     pub variant: String,
+    /// `training.seed`.
+    pub seed: u64,
     pub minutes: Option<f64>,
     pub updates: u64,
     pub object_frequency: Option<f64>,
@@ -50,6 +54,8 @@ pub struct RunFigures {
     /// Time to object attention (see [`attention`]); None if the play share never held 5% over a
     /// 2,000-update window.
     pub attention: Option<attention::Attention>,
+    /// The updates of the validation rows the accuracies average (the last three evaluated).
+    pub validated_at: Vec<u64>,
 }
 
 /// The paper's Table 1 (1 object), columns IDRW-RP, IDRW-SP, ID-RP, ID-SP, LF-SP.
@@ -98,11 +104,15 @@ fn trained_minutes(metrics: &[HashMap<String, String>]) -> Option<f64> {
     Some((before_restarts + last) / 60.0)
 }
 
+/// Validation cells average this many of the newest evaluated checkpoints.
+const VALIDATION_ROWS: usize = 3;
+
 /// Collect one run's figures from its directory.
 pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
     let config = shared::Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading {}", dir.display()))?;
     let metrics = read_csv(&dir.join("metrics.csv"));
-    let mut f = RunFigures { variant: config.model.variant.to_string(), minutes, ..RunFigures::default() };
+    let name = dir.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned());
+    let mut f = RunFigures { name, variant: config.model.variant.to_string(), seed: config.training.seed, minutes, ..RunFigures::default() };
     if !metrics.is_empty() {
         f.minutes = trained_minutes(&metrics).or(minutes);
         f.updates = metrics.last().and_then(|r| num(r, "update")).unwrap_or(0.0) as u64;
@@ -110,16 +120,22 @@ pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
         let rows = metrics.iter().filter_map(|r| Some((num(r, "update")? as u64, num(r, "wall_s")?, num(r, "play_frequency"))));
         f.attention = attention::time_to_attention(&attention::points(rows));
     }
-    // Validation: the row of the newest evaluated checkpoint, accuracies in %.
-    if let Some(last) = read_csv(&dir.join("validation.csv")).iter().max_by_key(|r| num(r, "update").unwrap_or(0.0) as u64) {
-        let pct = |k: &str| num(last, k).map(|v| 100.0 * v);
-        f.v_fwd_acc_easy = pct("v_fwd_acc_easy");
-        f.v_theta_acc_easy = pct("v_theta_acc_easy");
-        f.v_fwd_acc_hard = pct("v_fwd_acc_hard");
-        f.v_theta_acc_hard = pct("v_theta_acc_hard");
-        f.f_acc_hard = pct("f_acc_hard");
-        f.tau_acc_hard = pct("tau_acc_hard");
-    }
+    // Validation: the mean of the last three evaluated checkpoints, accuracies in % — one
+    // checkpoint alone swings hard-set force accuracy by ±7 points.
+    let mut validation = read_csv(&dir.join("validation.csv"));
+    validation.sort_by_key(|r| num(r, "update").unwrap_or(0.0) as u64);
+    let last = &validation[validation.len().saturating_sub(VALIDATION_ROWS)..];
+    f.validated_at = last.iter().filter_map(|r| num(r, "update")).map(|u| u as u64).collect();
+    let pct = |k: &str| {
+        let v: Vec<f64> = last.iter().filter_map(|r| num(r, k)).collect();
+        (!v.is_empty()).then(|| 100.0 * v.iter().sum::<f64>() / v.len() as f64)
+    };
+    f.v_fwd_acc_easy = pct("v_fwd_acc_easy");
+    f.v_theta_acc_easy = pct("v_theta_acc_easy");
+    f.v_fwd_acc_hard = pct("v_fwd_acc_hard");
+    f.v_theta_acc_hard = pct("v_theta_acc_hard");
+    f.f_acc_hard = pct("f_acc_hard");
+    f.tau_acc_hard = pct("tau_acc_hard");
     if let Ok(text) = std::fs::read_to_string(dir.join("probe.json")) {
         let probe: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}/probe.json", dir.display()))?;
         for task in probe["tasks"].as_array().into_iter().flatten() {
@@ -151,7 +167,21 @@ fn field(f: &RunFigures, key: &str) -> Option<f64> {
     }
 }
 
-/// Table 1 as markdown: for each variant in the paper's order, the paper's figure and ours.
+/// One cell of ours: the value of a single run, or with several seeds their mean and range.
+fn cell(values: &[f64]) -> String {
+    match values {
+        [] => "–".to_string(),
+        [v] => format!("{v:.1}"),
+        _ => {
+            let mean = values.iter().sum::<f64>() / values.len() as f64;
+            let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            format!("{mean:.1} ({lo:.1}–{hi:.1}, {} seeds)", values.len())
+        }
+    }
+}
+
+/// Table 1 as markdown: for each variant in the paper's order, the paper's figure and ours (every
+/// run of the variant: one value, or the mean and range over its seeds).
 pub fn table(runs: &[RunFigures]) -> String {
     let mut s = String::from("| task |");
     for v in PAPER_VARIANTS {
@@ -160,22 +190,45 @@ pub fn table(runs: &[RunFigures]) -> String {
     s.push_str("\n| --- |");
     s.push_str(&" ---: | ---: |".repeat(PAPER_VARIANTS.len()));
     s.push('\n');
+    fn of<'a>(runs: &'a [RunFigures], v: &'a str) -> impl Iterator<Item = &'a RunFigures> {
+        runs.iter().filter(move |r| r.variant == v)
+    }
     for (label, key, paper) in PAPER {
         let _ = write!(s, "| {label} |");
         for (i, v) in PAPER_VARIANTS.iter().enumerate() {
-            let ours = runs.iter().find(|r| r.variant == *v).and_then(|r| field(r, key));
-            let ours = ours.map_or("–".to_string(), |x| format!("{x:.1}"));
-            let _ = write!(s, " {} | {ours} |", paper[i]);
+            let values: Vec<f64> = of(runs, v).filter_map(|r| field(r, key)).collect();
+            let _ = write!(s, " {} | {} |", paper[i], cell(&values));
         }
         s.push('\n');
     }
     let _ = write!(s, "| updates trained |");
     for v in PAPER_VARIANTS {
-        let u = runs.iter().find(|r| r.variant == v).map_or("–".to_string(), |r| r.updates.to_string());
-        let _ = write!(s, " | {u} |");
+        let u: Vec<String> = of(runs, v).map(|r| r.updates.to_string()).collect();
+        let _ = write!(s, " | {} |", if u.is_empty() { "–".to_string() } else { u.join(", ") });
     }
     s.push('\n');
     s
+}
+
+/// Whether every curious run plays at least 3x as often as every random-policy run (ID-SP against
+/// ID-RP, the seeds' worst cases against each other), as a sentence; None without both.
+pub fn play_contrast(runs: &[RunFigures]) -> Option<String> {
+    let freq = |v: &str| runs.iter().filter(|r| r.variant == v).filter_map(|r| r.object_frequency).collect::<Vec<f64>>();
+    let (sp, rp) = (freq("ID-SP"), freq("ID-RP"));
+    if sp.is_empty() || rp.is_empty() {
+        return None;
+    }
+    let lowest_sp = sp.iter().copied().fold(f64::INFINITY, f64::min);
+    let highest_rp = rp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let yes = lowest_sp >= 3.0 * highest_rp;
+    Some(format!(
+        "Every ID-SP run plays at least 3× as often as every ID-RP run: **{}** (lowest ID-SP {lowest_sp:.1}% of {} runs, \
+         highest ID-RP {highest_rp:.1}% of {}; ratio {:.1}).\n",
+        if yes { "yes" } else { "no" },
+        sp.len(),
+        rp.len(),
+        lowest_sp / highest_rp.max(1e-9)
+    ))
 }
 
 fn machine() -> String {
@@ -208,10 +261,15 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     } else if let Some(m) = args.minutes {
         let _ = writeln!(md, "Each variant trained for {m} minutes.");
     }
-    md.push_str("\nAccuracies of the newest evaluated checkpoint on the ID validation sets; object frequency is the ");
+    md.push_str("\nAccuracies: the mean of the last three evaluated checkpoints on the ID validation sets; object frequency is the ");
     md.push_str("share of play-state steps over the last tenth of training; transfer figures are test-set figures of ");
     md.push_str("the best (layer, α) per task chosen on validation. `–`: not measured.\n\n");
+    md.push_str("With several seeds of a variant a cell shows their mean and range.\n\n");
     md.push_str(&table(&runs));
+    if let Some(contrast) = play_contrast(&runs) {
+        md.push('\n');
+        md.push_str(&contrast);
+    }
     md.push_str(&attention_section(&runs));
     md.push_str("\n## Figures\n\n");
     for name in ["wm_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
@@ -258,7 +316,7 @@ fn attention_section(runs: &[RunFigures]) -> String {
             ),
             None => format!("not reached in {} updates", r.updates),
         };
-        let _ = writeln!(s, "- {}: {line}", r.variant);
+        let _ = writeln!(s, "- {} ({}, seed {}): {line}", r.name, r.variant, r.seed);
     }
     s
 }
@@ -277,6 +335,36 @@ mod tests {
         assert_eq!(cells[8], "61.1");
         assert_eq!(cells[9], "42.0");
         assert_eq!(cells[3], "–", "IDRW-RP was not run");
+    }
+
+    #[test]
+    fn seeds_of_a_variant_share_a_cell_as_mean_and_range() {
+        let run = |variant: &str, freq: f64| RunFigures { variant: variant.into(), updates: 15000, object_frequency: Some(freq), ..Default::default() };
+        let runs = vec![run("ID-SP", 10.0), run("ID-SP", 20.0), run("ID-SP", 30.0), run("ID-RP", 0.5), run("ID-RP", 4.0)];
+        let t = table(&runs);
+        let row = t.lines().find(|l| l.starts_with("| object frequency")).unwrap();
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        assert_eq!(cells[9], "20.0 (10.0–30.0, 3 seeds)");
+        assert_eq!(cells[7], "2.2 (0.5–4.0, 2 seeds)");
+        let contrast = play_contrast(&runs).unwrap();
+        assert!(contrast.contains("**no**") && contrast.contains("lowest ID-SP 10.0%") && contrast.contains("highest ID-RP 4.0%"), "{contrast}");
+        let runs = vec![run("ID-SP", 13.0), run("ID-RP", 4.0)];
+        assert!(play_contrast(&runs).unwrap().contains("**yes**"));
+        assert_eq!(play_contrast(&runs[..1]), None);
+    }
+
+    #[test]
+    fn validation_cells_average_the_last_three_checkpoints() {
+        let dir = tempfile::tempdir().unwrap();
+        shared::Config::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/smoke.toml"), &[]).unwrap().write_resolved(dir.path()).unwrap();
+        let mut csv = String::from(crate::validation::COLUMNS);
+        for (u, f) in [(1000, 0.9), (4000, 0.4), (2000, 0.1), (3000, 0.1)] {
+            csv.push_str(&format!("\n{u},0,0,0,0,0,0,{f},0"));
+        }
+        std::fs::write(dir.path().join("validation.csv"), csv + "\n").unwrap();
+        let f = run_figures(dir.path(), None).unwrap();
+        assert_eq!(f.validated_at, vec![2000, 3000, 4000]);
+        assert!((f.f_acc_hard.unwrap() - 20.0).abs() < 1e-9, "{:?}", f.f_acc_hard);
     }
 
     #[test]

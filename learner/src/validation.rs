@@ -22,7 +22,7 @@ const EGO: usize = 2;
 const PER_SLOT: usize = 6;
 
 pub const CSV: &str = "validation.csv";
-const COLUMNS: &str =
+pub(crate) const COLUMNS: &str =
     "update,easy_loss,hard_loss,v_fwd_acc_easy,v_theta_acc_easy,v_fwd_acc_hard,v_theta_acc_hard,f_acc_hard,tau_acc_hard";
 
 /// Accuracy per action-dimension group: v_fwd (dim 0), v_θ (dim 1), force and torque (the mean

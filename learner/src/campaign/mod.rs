@@ -67,7 +67,7 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     let deadline = args.minutes.map(|m| Instant::now() + Duration::from_secs_f64(60.0 * m));
     let steps = Steps { exe: std::env::current_exe().context("finding this binary")?, deadline };
     if !args.skip_eval {
-        steps.datasets(&plan.plan.config)?;
+        steps.datasets(&plan.plan.config, &plan.plan.set)?;
     }
     for (run, config) in plan.plan.runs.iter().zip(&plan.configs) {
         let dir = plan.run_dir(run);
@@ -169,9 +169,16 @@ impl Steps {
         Ok(())
     }
 
+    /// Draw the curves of every run that has trained (seeds around their means) and write the report.
     fn report(&self, plan: &LoadedPlan) -> Result<()> {
         let dirs: Vec<PathBuf> = plan.plan.runs.iter().map(|r| plan.run_dir(r)).filter(|d| d.join(crate::metrics::CSV).exists()).collect();
         let out = plan.path.parent().unwrap_or(Path::new(".")).join(&plan.plan.runs_dir);
+        let mut cmd = Command::new(&self.exe);
+        cmd.arg("plot").arg("--out").arg(out.join("figures"));
+        for d in &dirs {
+            cmd.arg("--run-dir").arg(d);
+        }
+        self.wait(spawn(cmd).context("starting `learner plot`")?, "plot")?;
         let mut cmd = Command::new(&self.exe);
         cmd.arg("report").arg("--out").arg(&out).arg("--command").arg(format!("learner campaign --plan {}", plan.path.display()));
         for d in dirs {
@@ -180,9 +187,10 @@ impl Steps {
         self.wait(spawn(cmd).context("starting `learner report`")?, "report")
     }
 
-    /// The held-out datasets of the profile, made once (about ten minutes on the cpu profile).
-    fn datasets(&self, profile: &Path) -> Result<()> {
-        let config = shared::Config::load(profile, &[])?;
+    /// The held-out datasets of the profile (with the plan's overrides), made once (about ten
+    /// minutes on the cpu profile).
+    fn datasets(&self, profile: &Path, sets: &[String]) -> Result<()> {
+        let config = shared::Config::load(profile, sets)?;
         let dir = PathBuf::from(&config.evaluation.dataset_dir);
         if dir.join("id_easy/manifest.json").exists() && dir.join("recognition/manifest.json").exists() {
             return Ok(());
@@ -190,7 +198,12 @@ impl Steps {
         println!("==> making the held-out datasets in {} (from evaluation.dataset_seed)", dir.display());
         let actor = self.exe.with_file_name("actor");
         let mut cmd = Command::new(&actor);
-        cmd.arg("dataset").arg("--config").arg(profile);
+        // The bytes do not depend on the thread count; every core makes them sooner.
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        cmd.arg("dataset").arg("--config").arg(profile).arg("--threads").arg(threads.to_string());
+        for set in sets {
+            cmd.arg("--set").arg(set);
+        }
         self.wait(spawn(cmd).with_context(|| format!("starting {} dataset", actor.display()))?, "actor dataset")
     }
 
