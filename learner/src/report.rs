@@ -10,6 +10,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 pub mod attention;
+pub mod matched;
 
 /// Options of `learner report`.
 #[derive(Debug, Clone, clap::Args)]
@@ -56,6 +57,12 @@ pub struct RunFigures {
     pub attention: Option<attention::Attention>,
     /// The updates of the validation rows the accuracies average (the last three evaluated).
     pub validated_at: Vec<u64>,
+    /// (update, learner minutes, play share) per update, for comparisons at matched updates.
+    #[serde(skip)]
+    pub play: Vec<attention::Point>,
+    /// (update, hard-set force accuracy, torque accuracy) per validation row, in update order.
+    #[serde(skip)]
+    pub validation: Vec<(u64, Option<f64>, Option<f64>)>,
 }
 
 /// The paper's Table 1 (1 object), columns IDRW-RP, IDRW-SP, ID-RP, ID-SP, LF-SP.
@@ -105,7 +112,7 @@ fn trained_minutes(metrics: &[HashMap<String, String>]) -> Option<f64> {
 }
 
 /// Validation cells average this many of the newest evaluated checkpoints.
-const VALIDATION_ROWS: usize = 3;
+pub const VALIDATION_ROWS: usize = 3;
 
 /// Collect one run's figures from its directory.
 pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
@@ -118,12 +125,14 @@ pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
         f.updates = metrics.last().and_then(|r| num(r, "update")).unwrap_or(0.0) as u64;
         f.object_frequency = object_frequency(&metrics);
         let rows = metrics.iter().filter_map(|r| Some((num(r, "update")? as u64, num(r, "wall_s")?, num(r, "play_frequency"))));
-        f.attention = attention::time_to_attention(&attention::points(rows));
+        f.play = attention::points(rows);
+        f.attention = attention::time_to_attention(&f.play);
     }
     // Validation: the mean of the last three evaluated checkpoints, accuracies in % — one
     // checkpoint alone swings hard-set force accuracy by ±7 points.
     let mut validation = read_csv(&dir.join("validation.csv"));
     validation.sort_by_key(|r| num(r, "update").unwrap_or(0.0) as u64);
+    f.validation = validation.iter().filter_map(|r| Some((num(r, "update")? as u64, num(r, "f_acc_hard"), num(r, "tau_acc_hard")))).collect();
     let last = &validation[validation.len().saturating_sub(VALIDATION_ROWS)..];
     f.validated_at = last.iter().filter_map(|r| num(r, "update")).map(|u| u as u64).collect();
     let pct = |k: &str| {
@@ -271,6 +280,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         md.push_str(&contrast);
     }
     md.push_str(&attention_section(&runs));
+    md.push_str(&matched::section(&runs));
     md.push_str("\n## Figures\n\n");
     for name in ["wm_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
         if args.out.join("figures").join(format!("{name}.png")).exists() {
