@@ -30,6 +30,9 @@ use crate::stages::{lap, Clock, Stages, Timer};
 /// actors on two cores), so a user can see the step's parts in the system, not only in a bench.
 const STAGE_LOG_EVERY: u64 = 1000;
 
+/// Mixed into the scene seed for the slice-cutting RNG, so it draws a stream of its own.
+const SLICE_RNG: u64 = 0x5eed_511c;
+
 mod seeds;
 mod window;
 use window::Window;
@@ -146,7 +149,7 @@ impl ActorLoop {
             policy: Policy::new(&config),
             history: History::new(config.training.history_len, config.policy.horizon),
             layout: SliceLayout::new(&config),
-            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_511c),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ SLICE_RNG),
             playroom,
             transport,
             config,
@@ -211,6 +214,7 @@ impl ActorLoop {
         let seed = seeds::scene_seed(self.config.training.seed, self.id, version);
         self.playroom.reseed(seed);
         tch::manual_seed(seed as i64);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ SLICE_RNG);
         tracing::info!(id = self.id, policy_version = version, scene_seed = seed, "first scene");
         let first = self.observe();
         self.history.push_frame(self.step, self.playroom.scene_id(), self.playroom.frame(), first, None);

@@ -36,24 +36,17 @@ pub fn lower_priority(increment: i32) -> io::Result<()> {
     Ok(())
 }
 
-/// Ask for `ms`-millisecond time slices for the calling thread, keeping its nice value; 0 leaves
-/// the kernel's default. Older kernels accept the call and ignore the slice.
+/// Ask for `ms`-millisecond time slices for the calling thread, keeping its policy (SCHED_OTHER,
+/// BATCH or IDLE) and nice value; 0 leaves the kernel's default. Older kernels accept the call and
+/// ignore the slice.
 pub fn set_slice_ms(ms: u32) -> io::Result<()> {
     if ms == 0 {
         return Ok(());
     }
-    // SAFETY: as above.
-    let nice = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
-    let attr = SchedAttr {
-        size: std::mem::size_of::<SchedAttr>() as u32,
-        sched_policy: libc::SCHED_OTHER as u32,
-        sched_flags: 0,
-        sched_nice: nice,
-        sched_priority: 0,
-        sched_runtime: u64::from(ms) * 1_000_000,
-        sched_deadline: 0,
-        sched_period: 0,
-    };
+    let mut attr = get_attr()?;
+    attr.size = std::mem::size_of::<SchedAttr>() as u32;
+    attr.sched_flags = 0;
+    attr.sched_runtime = u64::from(ms) * 1_000_000;
     // SAFETY: a valid, fully initialised sched_attr whose size field says its layout; pid 0 is
     // the calling thread.
     let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const SchedAttr, 0) };
@@ -63,8 +56,7 @@ pub fn set_slice_ms(ms: u32) -> io::Result<()> {
     Ok(())
 }
 
-/// The calling thread's time slice in milliseconds as the kernel holds it (sched_getattr), for tests.
-pub fn slice_ms() -> io::Result<f64> {
+fn get_attr() -> io::Result<SchedAttr> {
     let mut attr = SchedAttr {
         size: 0, sched_policy: 0, sched_flags: 0, sched_nice: 0, sched_priority: 0,
         sched_runtime: 0, sched_deadline: 0, sched_period: 0,
@@ -75,19 +67,36 @@ pub fn slice_ms() -> io::Result<f64> {
     if r != 0 {
         return Err(io::Error::last_os_error());
     }
-    Ok(attr.sched_runtime as f64 / 1e6)
+    Ok(attr)
+}
+
+/// The calling thread's time slice in milliseconds as the kernel holds it (sched_getattr), for tests.
+pub fn slice_ms() -> io::Result<f64> {
+    Ok(get_attr()?.sched_runtime as f64 / 1e6)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Custom slices for SCHED_OTHER arrived in Linux 6.12; before it the call succeeds and the
+    /// kernel keeps its own slice.
+    fn kernel_has_custom_slices() -> bool {
+        let release = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
+        let mut parts = release.trim().split(['.', '-']).map(|p| p.parse::<u32>().unwrap_or(0));
+        (parts.next().unwrap_or(0), parts.next().unwrap_or(0)) >= (6, 12)
+    }
+
     #[test]
-    fn a_thread_gets_the_slice_it_asks_for() {
+    fn a_thread_gets_the_slice_it_asks_for_and_keeps_its_nice_value() {
         // In a thread of its own, so the test harness's other tests keep the default.
         std::thread::spawn(|| {
+            let nice = get_attr().unwrap().sched_nice;
             set_slice_ms(20).unwrap();
-            assert_eq!(slice_ms().unwrap(), 20.0);
+            if kernel_has_custom_slices() {
+                assert_eq!(slice_ms().unwrap(), 20.0);
+            }
+            assert_eq!(get_attr().unwrap().sched_nice, nice);
         })
         .join()
         .unwrap();

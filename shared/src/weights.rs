@@ -123,7 +123,8 @@ pub fn copy_into(targets: &[(String, Tensor)], file: &WeightsFile, prefix: &str)
 /// without building a tensor per entry first. Entries whose names start with `ignore_prefix` (the
 /// optimiser's, in a trainer state) are skipped. `check_metadata` sees the header before anything
 /// is copied. At one load per update in each of 16 actors the tensor-by-tensor path cost 0.43 ms
-/// of every actor step in the running system (notes/issues.md, issue 14).
+/// of every actor step in the running system (notes/issues.md, issue 14). The raw copy bypasses
+/// autograd's version counter: only for parameters not in a live graph (acting copies, loading).
 pub fn load_into(
     targets: &[(String, Tensor)],
     bytes: &[u8],
@@ -161,6 +162,9 @@ pub fn load_into(
     tch::no_grad(|| {
         for (name, target) in targets {
             let data = source[name.as_str()].data();
+            if data.is_empty() {
+                continue;
+            }
             if target.device() == Device::Cpu && target.kind() == Kind::Float && target.is_contiguous() && cfg!(target_endian = "little") {
                 // SAFETY: the target is a contiguous CPU f32 tensor of exactly this shape (checked
                 // above), so its storage holds data.len() bytes; the source is a separate buffer.

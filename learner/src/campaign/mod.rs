@@ -41,7 +41,8 @@ pub struct CampaignArgs {
     /// Actor processes per run (default: each run's training.actors).
     #[arg(long, value_name = "N")]
     pub actors: Option<usize>,
-    /// Train only; leave evaluation and the report for a later call.
+    /// Train only (the datasets are still made first, so live validation runs); leave probes,
+    /// exports and the report for a later call.
     #[arg(long)]
     pub skip_eval: bool,
 }
@@ -66,9 +67,9 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     }
     let deadline = args.minutes.map(|m| Instant::now() + Duration::from_secs_f64(60.0 * m));
     let steps = Steps { exe: std::env::current_exe().context("finding this binary")?, deadline };
-    if !args.skip_eval {
-        steps.datasets(&plan.plan.config, &plan.plan.set)?;
-    }
+    // Before any training: without them a run trains without live validation, and its curves
+    // cannot be made afterwards (only the newest checkpoint is kept).
+    steps.datasets(&plan.plan.config, &plan.plan.set)?;
     for (run, config) in plan.plan.runs.iter().zip(&plan.configs) {
         let dir = plan.run_dir(run);
         let mut state = RunState::read(&plan, run);
@@ -95,7 +96,12 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
             steps.evaluate(&dir)?;
             prune_to_newest(&dir.join("checkpoints"));
             steps.report(&plan)?;
+            progress::mark_evaluated(&dir, state.done).with_context(|| format!("writing {}", dir.join(progress::EVALUATED).display()))?;
         }
+    }
+    if !args.skip_eval {
+        // Cheap (seconds), and a report that failed after a run's evaluation is made again here.
+        steps.report(&plan)?;
     }
     print!("{}", progress::table(&states()));
     Ok(())
@@ -119,11 +125,16 @@ fn prune_to_newest(dir: &Path) {
 /// SIGKILL; spawned from the main thread, which lives as long as the campaign (PR_SET_PDEATHSIG
 /// fires when the forking thread exits).
 fn spawn(mut cmd: Command) -> std::io::Result<Child> {
-    // SAFETY: prctl is async-signal-safe and the closure allocates nothing.
+    let campaign = std::process::id() as libc::pid_t;
+    // SAFETY: prctl, getppid and _exit are async-signal-safe and the closure allocates nothing.
     unsafe {
-        cmd.pre_exec(|| {
+        cmd.pre_exec(move || {
             if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGINT as libc::c_ulong, 0, 0, 0) != 0 {
                 return Err(std::io::Error::last_os_error());
+            }
+            // The campaign died before prctl took effect: do not run unsupervised.
+            if libc::getppid() != campaign {
+                libc::_exit(1);
             }
             Ok(())
         });
@@ -171,7 +182,11 @@ impl Steps {
 
     /// Draw the curves of every run that has trained (seeds around their means) and write the report.
     fn report(&self, plan: &LoadedPlan) -> Result<()> {
-        let dirs: Vec<PathBuf> = plan.plan.runs.iter().map(|r| plan.run_dir(r)).filter(|d| d.join(crate::metrics::CSV).exists()).collect();
+        let dirs: Vec<PathBuf> =
+            plan.plan.runs.iter().filter(|r| r.table).map(|r| plan.run_dir(r)).filter(|d| d.join(crate::metrics::CSV).exists()).collect();
+        if dirs.is_empty() {
+            return Ok(());
+        }
         let out = plan.path.parent().unwrap_or(Path::new(".")).join(&plan.plan.runs_dir);
         let mut cmd = Command::new(&self.exe);
         cmd.arg("plot").arg("--out").arg(out.join("figures"));
@@ -213,8 +228,11 @@ impl Steps {
         let mut signalled = false;
         loop {
             if let Some(status) = child.try_wait()? {
-                if !status.success() && !signalled {
-                    bail!("`{what}` failed ({status})");
+                if !status.success() {
+                    if !signalled {
+                        bail!("`{what}` failed ({status})");
+                    }
+                    tracing::info!(step = what, %status, "interrupted step exited");
                 }
                 return Ok(());
             }

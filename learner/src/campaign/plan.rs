@@ -48,10 +48,22 @@ pub struct RunPlan {
     pub updates: u64,
     #[serde(default)]
     pub set: Vec<String>,
-    /// Why the run is in the plan (shown in the status and the report).
+    /// Why the run is in the plan.
     #[serde(default)]
     pub why: String,
+    /// Whether the run is a Table 1 entry (default): false for diagnostic runs (a calibration twin,
+    /// an experiment on one cause), which are trained and probed but kept out of the report's
+    /// table, curves and matched comparison, so they are not averaged with the variant's seeds.
+    #[serde(default = "yes")]
+    pub table: bool,
 }
+
+fn yes() -> bool {
+    true
+}
+
+/// Keys the campaign sets for every run from the plan's own fields; a `set` may not change them.
+const OWNED_KEYS: [&str; 4] = ["model.variant", "training.seed", "training.max_updates", "training.keep_checkpoints"];
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
@@ -91,6 +103,9 @@ impl LoadedPlan {
             }
             if run.updates == 0 {
                 return Err(refuse("updates must be at least 1".into()));
+            }
+            if let Some(owned) = plan.set.iter().chain(&run.set).find(|a| OWNED_KEYS.iter().any(|k| a.split('=').next().map(str::trim) == Some(*k))) {
+                return Err(refuse(format!("set `{owned}`: the campaign sets this from the run's variant, seed and updates")));
             }
             let config = Config::load(&plan.config, &plan.sets_for(run))
                 .map_err(|source| PlanError::Config { path: path.into(), run: run.name.clone(), source })?;
@@ -163,6 +178,7 @@ mod tests {
             ("[[run]]\nname = \"a\"\nvariant = \"XX-SP\"\nseed = 0\nupdates = 1\n", "model.variant"),
             ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"policy.beta=-1\"]\n", "policy.beta"),
             ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nminutes = 3\n", "unknown field `minutes`"),
+            ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"training.max_updates=9\"]\n", "the campaign sets this"),
         ];
         for (body, expected) in cases {
             let (_dir, path) = write_plan(body);

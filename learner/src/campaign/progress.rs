@@ -17,7 +17,7 @@ pub struct RunState {
     pub done: u64,
     /// Updates per second over the run's training so far (metrics.csv), if it has trained.
     pub rate: Option<f64>,
-    /// probe.json exists and was made from the newest checkpoint.
+    /// Its whole evaluation (probe, export, prune, report) finished at the newest checkpoint.
     pub evaluated: bool,
 }
 
@@ -42,10 +42,21 @@ impl RunState {
     }
 }
 
-/// The policy_version probe.json was made from.
+/// The file a run's evaluation writes last, naming the checkpoint it evaluated: a step that failed
+/// or was interrupted before it leaves the run to evaluate again. Committed with the run.
+pub const EVALUATED: &str = "evaluated.json";
+
+/// The policy_version the run's last finished evaluation was made from.
 fn evaluated_at(dir: &Path) -> Option<u64> {
-    let text = std::fs::read_to_string(dir.join("probe.json")).ok()?;
+    let text = std::fs::read_to_string(dir.join(EVALUATED)).ok()?;
     serde_json::from_str::<serde_json::Value>(&text).ok()?.get("policy_version")?.as_u64()
+}
+
+/// Record that the run's evaluation finished at `policy_version` (atomically: temp file, rename).
+pub fn mark_evaluated(dir: &Path, policy_version: u64) -> std::io::Result<()> {
+    let tmp = dir.join(format!(".{EVALUATED}.tmp"));
+    std::fs::write(&tmp, serde_json::json!({ "policy_version": policy_version }).to_string() + "\n")?;
+    std::fs::rename(tmp, dir.join(EVALUATED))
 }
 
 /// Updates per second of training in `dir` (its last metrics row: update ÷ wall_s, which continues

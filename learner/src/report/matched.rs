@@ -16,8 +16,8 @@ fn play_before(run: &RunFigures, u: u64) -> Option<f64> {
 
 /// Mean (%) of the last three validation rows at or before `u`, of force (`torque` false) or torque.
 fn accuracy_before(run: &RunFigures, u: u64, torque: bool) -> Option<f64> {
-    let rows: Vec<f64> = run.validation.iter().filter(|r| r.0 <= u).filter_map(|r| if torque { r.2 } else { r.1 }).collect();
-    let last = &rows[rows.len().saturating_sub(VALIDATION_ROWS)..];
+    let rows: Vec<_> = run.validation.iter().filter(|r| r.0 <= u).collect();
+    let last: Vec<f64> = rows[rows.len().saturating_sub(VALIDATION_ROWS)..].iter().filter_map(|r| if torque { r.2 } else { r.1 }).collect();
     (!last.is_empty()).then(|| 100.0 * last.iter().sum::<f64>() / last.len() as f64)
 }
 
