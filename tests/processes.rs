@@ -142,6 +142,38 @@ fn a_killed_learner_resumes_from_its_checkpoint_and_actors_carry_on() {
     stop_and_check_clean(launcher, "it-kill-learner", &[learner], &shm_before);
 }
 
+/// A termination request is kept when another signal follows at once (GNU `timeout` and shells send
+/// SIGCONT right after a group's SIGINT), and SIGCONT alone (`fg` after Ctrl-Z) stops nothing.
+#[test]
+fn a_termination_request_survives_the_signal_after_it_and_sigcont_alone_stops_nothing() {
+    let _serial = serial();
+    let shm_before = shm_files();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let launcher = launch(&run, "it-signals", &[]);
+    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
+    let actor = child_matching(launcher.id(), &["actor", "--id 2"]).expect("actor 2 is running");
+    let learner = child_matching(launcher.id(), &["learner", " run "]).expect("learner is running");
+    // Stopped, the actor holds SIGTERM pending; SIGCONT resumes it with both pending, and the kernel
+    // delivers the lower number first: SIGTERM (15), then SIGCONT (18) — which iceoryx2's one signal
+    // slot kept instead (shared::termination). Without the stop the order is up to the scheduler.
+    // SAFETY: kill(2) on a process of this test's run; at worst it fails with ESRCH.
+    unsafe {
+        libc::kill(actor as i32, libc::SIGSTOP);
+        libc::kill(actor as i32, libc::SIGTERM);
+        libc::kill(actor as i32, libc::SIGCONT);
+    }
+    wait_for(Duration::from_secs(30), "actor 2 to stop on SIGTERM then SIGCONT", || !alive(actor));
+    // Its own last line: a clean stop, not the launcher's kill.
+    assert!(log(&run, "actor-2").contains("actor stopped"), "actor 2 did not stop on its own:\n{}", log(&run, "actor-2"));
+
+    signal(learner, "CONT");
+    let before = metrics(&run).len();
+    wait_for(LONG, "training to go on after a SIGCONT", || metrics(&run).len() >= before + 10);
+    assert!(alive(learner), "a SIGCONT stopped the learner");
+    stop_and_check_clean(launcher, "it-signals", &[actor, learner], &shm_before);
+}
+
 #[test]
 fn malformed_slices_are_refused_counted_and_never_trained_on() {
     let _serial = serial();

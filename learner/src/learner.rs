@@ -202,7 +202,11 @@ impl Learner {
         self.publish_progress()?;
         // The listener lives here, not in self: the WaitSet borrows it for the whole loop.
         let listener: Listener<Svc> = self.transport.history_listener()?;
-        let waitset = WaitSetBuilder::new().create::<Svc>().context("creating the WaitSet")?;
+        // Termination is shared::termination's to judge (a signal's EINTR only wakes the loop).
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .context("creating the WaitSet")?;
         let _data = waitset.attach_notification(&listener).context("attaching the history listener")?;
         // The interval only wakes an idle learner; the checks below run by the clock, so a learner
         // that always has data still notices dead actors and termination requests.
@@ -230,7 +234,8 @@ impl Learner {
                 })
                 .context("waiting for actors")?;
             self.idle += waited.elapsed();
-            if matches!(result, WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) {
+            // Interrupt is any signal, SIGCONT after a Ctrl-Z included: the check above decides.
+            if matches!(result, WaitSetRunResult::TerminationRequest) {
                 break Stop::Signal;
             }
         };

@@ -9,6 +9,7 @@ pub mod transport;
 pub mod wire;
 pub mod model;
 pub mod sched;
+pub mod termination;
 pub mod weights;
 
 pub use config::{Config, ConfigArgs, ConfigError, Variant};

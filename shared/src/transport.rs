@@ -202,9 +202,12 @@ impl Transport {
         let node = NodeBuilder::new()
             .name(&name)
             .config(iceoryx_config())
-            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            // Termination is judged by shared::termination alone: iceoryx2's own check reads a slot
+            // that a later signal overwrites (see there).
+            .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| node_err(format!("{e:?}")))?;
+        crate::termination::install().map_err(|e| node_err(format!("installing the SIGINT/SIGTERM handlers: {e}")))?;
         let sizes = Sizes::new(config);
         let prefix = config.transport.service_prefix.clone();
 
@@ -442,8 +445,8 @@ impl Transport {
         let _ = publisher.update_connections();
     }
 
-    /// True once SIGTERM or SIGINT has been received (iceoryx2 installs the handlers).
+    /// True once SIGTERM or SIGINT has been received ([`crate::termination`]).
     pub fn termination_requested(&self) -> bool {
-        self.node.wait(std::time::Duration::ZERO).is_err()
+        crate::termination::requested()
     }
 }

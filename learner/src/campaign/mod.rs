@@ -18,7 +18,6 @@ mod progress;
 use std::path::{Path, PathBuf};
 use std::os::unix::process::CommandExt;
 use std::process::{Child, Command};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -47,12 +46,6 @@ pub struct CampaignArgs {
     pub skip_eval: bool,
 }
 
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    INTERRUPTED.store(true, Ordering::SeqCst);
-}
-
 pub fn campaign(args: &CampaignArgs) -> Result<()> {
     let plan = LoadedPlan::load(&args.plan).map_err(|e| shared::UsageError(e.to_string()))?;
     let states = || plan.plan.runs.iter().map(|r| RunState::read(&plan, r)).collect::<Vec<_>>();
@@ -60,11 +53,7 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     if args.status {
         return Ok(());
     }
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
+    shared::termination::install().context("installing the SIGINT/SIGTERM handlers")?;
     let deadline = args.minutes.map(|m| Instant::now() + Duration::from_secs_f64(60.0 * m));
     let steps = Steps { exe: std::env::current_exe().context("finding this binary")?, deadline };
     // Before any training: without them a run trains without live validation, and its curves
@@ -150,7 +139,7 @@ struct Steps {
 
 impl Steps {
     fn should_stop(&self) -> bool {
-        INTERRUPTED.load(Ordering::SeqCst) || self.deadline.is_some_and(|d| Instant::now() >= d)
+        shared::termination::requested() || self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
     fn train(&self, plan: &LoadedPlan, run: &RunPlan, config: &shared::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
