@@ -62,6 +62,11 @@ pub struct CalibrateArgs {
     /// Quantile of ego-motion losses C must lie above, and 1 − it of play losses it must lie below.
     #[arg(long, default_value_t = 0.05)]
     pub tail: f64,
+    /// Also split the losses by policy_version into windows of this many updates and print, per
+    /// window, the share of ego-motion and of play losses above the run's `policy.loss_bins`: does
+    /// the high bin stay reachable as the world model learns (issue 15, item 6)? 0: off.
+    #[arg(long, default_value_t = 0, value_name = "UPDATES")]
+    pub windows: u64,
 }
 
 /// Quantiles of one distribution.
@@ -98,6 +103,71 @@ pub struct Calibration {
     pub ego_motion: Summary,
     pub play: Summary,
     pub proposal: Proposal,
+    /// `--windows`: the losses over training against the run's loss bins.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub windows: Vec<Window>,
+}
+
+/// The losses of one window of policy_versions against the run's loss bins C.
+#[derive(Debug, Clone, Serialize)]
+pub struct Window {
+    /// policy_versions [from, to).
+    pub from: u64,
+    pub to: u64,
+    pub ego_count: usize,
+    pub play_count: usize,
+    pub ego_median: f64,
+    pub play_median: f64,
+    /// Per bin edge c of `policy.loss_bins`: the share of ego-motion losses above c.
+    pub ego_above: Vec<f64>,
+    /// Per bin edge c: the share of play losses above c.
+    pub play_above: Vec<f64>,
+}
+
+/// Split recorded (policy_version, loss, play) steps into windows of `width` updates.
+pub fn windows(records: &[Record], width: u64, bins: &[f64]) -> Vec<Window> {
+    let Some(last) = records.iter().map(|r| r.policy_version).max() else { return Vec::new() };
+    let above = |v: &[f64], c: f64| v.iter().filter(|&&x| x > c).count() as f64 / v.len().max(1) as f64;
+    (0..=last / width)
+        .map(|k| {
+            let (from, to) = (k * width, (k + 1) * width);
+            let inside = records.iter().filter(|r| (from..to).contains(&r.policy_version));
+            let (mut play, mut ego): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+            for r in inside {
+                if r.play { play.push(r.loss) } else { ego.push(r.loss) }
+            }
+            ego.sort_by(f64::total_cmp);
+            play.sort_by(f64::total_cmp);
+            Window {
+                from,
+                to,
+                ego_count: ego.len(),
+                play_count: play.len(),
+                ego_median: quantile(&ego, 0.5),
+                play_median: quantile(&play, 0.5),
+                ego_above: bins.iter().map(|&c| above(&ego, c)).collect(),
+                play_above: bins.iter().map(|&c| above(&play, c)).collect(),
+            }
+        })
+        .filter(|w| w.ego_count + w.play_count > 0)
+        .collect()
+}
+
+fn windows_table(windows: &[Window], bins: &[f64]) -> String {
+    let edges: Vec<String> = bins.iter().map(|c| format!("{c}")).collect();
+    let mut s = format!(
+        "losses over training against C = {{{}}} (share above each edge; play share of the recorded steps)\n{:>13} {:>7} {:>6} {:>9} {:>9}  {:<16} {:<16}\n",
+        edges.join(", "), "updates", "steps", "play", "ego med", "play med", "ego > C", "play > C"
+    );
+    let pct = |v: &[f64]| v.iter().map(|x| format!("{:.1}%", 100.0 * x)).collect::<Vec<_>>().join(" ");
+    for w in windows {
+        let n = w.ego_count + w.play_count;
+        s += &format!(
+            "{:>6}-{:<6} {n:>7} {:>5.1}% {:>9.4} {:>9.4}  {:<16} {:<16}\n",
+            w.from, w.to, 100.0 * w.play_count as f64 / n as f64, w.ego_median, w.play_median, pct(&w.ego_above), pct(&w.play_above)
+        );
+    }
+    s
 }
 
 /// Linear-interpolation quantile of sorted values.
@@ -160,8 +230,25 @@ fn best_split(ego: &[f64], play: &[f64]) -> Option<f64> {
     ego.iter().chain(play).copied().min_by(|&a, &b| cost(a).total_cmp(&cost(b)))
 }
 
+/// One recorded step of `losses.csv`: l_{t+1}, whether o_t is a play state, the weights it acted with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Record {
+    pub policy_version: u64,
+    pub loss: f64,
+    pub play: bool,
+}
+
 /// The losses of `losses.csv`: (ego-motion, play), each step once.
 pub fn read_losses(path: &Path, min_policy_version: u64) -> Result<(Vec<f64>, Vec<f64>)> {
+    let (mut ego, mut play) = (Vec::new(), Vec::new());
+    for r in read_records(path, min_policy_version)? {
+        if r.play { play.push(r.loss) } else { ego.push(r.loss) }
+    }
+    Ok((ego, play))
+}
+
+/// The steps of `losses.csv`, each once, in file order.
+pub fn read_records(path: &Path, min_policy_version: u64) -> Result<Vec<Record>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {} (record it with --set evaluation.record_losses=true)", path.display()))?;
     // A run still writing (or one killed mid-line) leaves an unterminated last line: not a row yet.
     let complete = match text.rfind('\n') {
@@ -173,7 +260,7 @@ pub fn read_losses(path: &Path, min_policy_version: u64) -> Result<(Vec<f64>, Ve
     };
     let mut lines = complete.lines();
     anyhow::ensure!(lines.next() == Some(HEADER), "{} does not start with `{HEADER}`", path.display());
-    let (mut seen, mut ego, mut play) = (HashSet::new(), Vec::new(), Vec::new());
+    let (mut seen, mut records) = (HashSet::new(), Vec::new());
     for (i, line) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
         let f: Vec<&str> = line.split(',').collect();
         let parse = |k: usize| f.get(k).and_then(|s| s.parse::<f64>().ok()).with_context(|| format!("{} line {}: `{line}`", path.display(), i + 2));
@@ -181,9 +268,9 @@ pub fn read_losses(path: &Path, min_policy_version: u64) -> Result<(Vec<f64>, Ve
         if version < min_policy_version || !seen.insert((f[0].to_string(), f[1].to_string(), f[2].to_string())) {
             continue;
         }
-        if parse(5)? != 0.0 { play.push(parse(4)?) } else { ego.push(parse(4)?) }
+        records.push(Record { policy_version: version, loss: parse(4)?, play: parse(5)? != 0.0 });
     }
-    Ok((ego, play))
+    Ok(records)
 }
 
 /// Both distributions as one text histogram (shares of each, so unequal counts compare).
@@ -217,10 +304,21 @@ pub fn histogram(ego: &[f64], play: &[f64], bins: usize) -> String {
 /// Entry point of `learner calibrate`.
 pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     anyhow::ensure!(args.tail > 0.0 && args.tail < 0.5, "--tail must lie in (0, 0.5)");
-    let (mut ego, mut play) = read_losses(&args.run_dir.join(LOSSES_CSV), args.min_policy_version)?;
+    let records = read_records(&args.run_dir.join(LOSSES_CSV), args.min_policy_version)?;
+    let (mut ego, mut play): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    for r in &records {
+        if r.play { play.push(r.loss) } else { ego.push(r.loss) }
+    }
     ego.sort_by(f64::total_cmp);
     play.sort_by(f64::total_cmp);
     let proposal = propose(&ego, &play, args.tail);
+    let bins = if args.windows > 0 {
+        let config = args.run_dir.join("config.toml");
+        shared::Config::load(&config, &[]).with_context(|| format!("reading the run's loss bins from {}", config.display()))?.policy.loss_bins
+    } else {
+        Vec::new()
+    };
+    let windows = if args.windows > 0 { windows(&records, args.windows, &bins) } else { Vec::new() };
     let calibration = Calibration {
         run_dir: args.run_dir.clone(),
         min_policy_version: args.min_policy_version,
@@ -228,6 +326,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
         ego_motion: summary(&ego),
         play: summary(&play),
         proposal,
+        windows,
     };
     println!("{}", histogram(&ego, &play, 20));
     for (name, s) in [("ego-motion", &calibration.ego_motion), ("play", &calibration.play)] {
@@ -241,6 +340,9 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     }
     if let Some(b) = p.best_split {
         println!("fewest misclassified at c = {b:.4} (a hint, not the rule)");
+    }
+    if !calibration.windows.is_empty() {
+        print!("{}", windows_table(&calibration.windows, &bins));
     }
     let path = args.run_dir.join("calibration.json");
     std::fs::write(&path, serde_json::to_string_pretty(&calibration)? + "\n").with_context(|| format!("writing {}", path.display()))?;
@@ -297,10 +399,25 @@ mod tests {
         // incarnation 8 of actor 0 is a different step.
         assert_eq!(ego, vec![0.1, 0.2]);
         assert_eq!(play, vec![0.9]);
-        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05 };
+        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 0 };
         let c = calibrate(&args).unwrap();
         assert_eq!((c.ego_motion.count, c.play.count), (2, 2));
         assert!(dir.path().join("calibration.json").exists());
+    }
+
+    #[test]
+    fn windows_split_losses_by_policy_version_and_count_the_shares_above_each_bin() {
+        let r = |policy_version, loss, play| Record { policy_version, loss, play };
+        let records = [r(0, 0.5, false), r(9, 0.1, false), r(3, 0.4, true), r(25, 0.3, true), r(27, 0.05, false)];
+        let w = windows(&records, 10, &[0.2, 0.45]);
+        // Versions 10-19 hold nothing, so no row for them.
+        assert_eq!(w.iter().map(|w| (w.from, w.to)).collect::<Vec<_>>(), vec![(0, 10), (20, 30)]);
+        assert_eq!((w[0].ego_count, w[0].play_count), (2, 1));
+        assert_eq!(w[0].ego_above, vec![0.5, 0.5]);
+        assert_eq!(w[0].play_above, vec![1.0, 0.0]);
+        assert_eq!((w[1].ego_above[0], w[1].play_above[0]), (0.0, 1.0));
+        assert!((w[0].ego_median - 0.3).abs() < 1e-12);
+        assert!(windows(&[], 10, &[0.2]).is_empty());
     }
 
     #[test]
