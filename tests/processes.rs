@@ -143,7 +143,7 @@ fn a_killed_learner_resumes_from_its_checkpoint_and_actors_carry_on() {
 }
 
 /// A termination request is kept when another signal follows at once (GNU `timeout` and shells send
-/// SIGCONT right after a group's SIGINT), and SIGCONT alone (`fg` after Ctrl-Z) stops nothing.
+/// SIGCONT right after a group's SIGINT), and a SIGCONT alone stops nothing.
 #[test]
 fn a_termination_request_survives_the_signal_after_it_and_sigcont_alone_stops_nothing() {
     let _serial = serial();

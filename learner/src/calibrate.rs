@@ -124,18 +124,20 @@ pub struct Window {
     pub play_above: Vec<f64>,
 }
 
-/// Split recorded (policy_version, loss, play) steps into windows of `width` updates.
+/// Split recorded (policy_version, loss, play) steps into windows of `width` updates; windows
+/// without a step are left out.
 pub fn windows(records: &[Record], width: u64, bins: &[f64]) -> Vec<Window> {
-    let Some(last) = records.iter().map(|r| r.policy_version).max() else { return Vec::new() };
-    let above = |v: &[f64], c: f64| v.iter().filter(|&&x| x > c).count() as f64 / v.len().max(1) as f64;
-    (0..=last / width)
-        .map(|k| {
+    // NaN for a class without a step: "none above" would read as a measured 0%.
+    let above = |v: &[f64], c: f64| if v.is_empty() { f64::NAN } else { v.iter().filter(|&&x| x > c).count() as f64 / v.len() as f64 };
+    let mut by_window: std::collections::BTreeMap<u64, (Vec<f64>, Vec<f64>)> = Default::default();
+    for r in records {
+        let (ego, play) = by_window.entry(r.policy_version / width.max(1)).or_default();
+        if r.play { play.push(r.loss) } else { ego.push(r.loss) }
+    }
+    by_window
+        .into_iter()
+        .map(|(k, (mut ego, mut play))| {
             let (from, to) = (k * width, (k + 1) * width);
-            let inside = records.iter().filter(|r| (from..to).contains(&r.policy_version));
-            let (mut play, mut ego): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
-            for r in inside {
-                if r.play { play.push(r.loss) } else { ego.push(r.loss) }
-            }
             ego.sort_by(f64::total_cmp);
             play.sort_by(f64::total_cmp);
             Window {
@@ -149,7 +151,6 @@ pub fn windows(records: &[Record], width: u64, bins: &[f64]) -> Vec<Window> {
                 play_above: bins.iter().map(|&c| above(&play, c)).collect(),
             }
         })
-        .filter(|w| w.ego_count + w.play_count > 0)
         .collect()
 }
 
@@ -159,7 +160,7 @@ fn windows_table(windows: &[Window], bins: &[f64]) -> String {
         "losses over training against C = {{{}}} (share above each edge; play share of the recorded steps)\n{:>13} {:>7} {:>6} {:>9} {:>9}  {:<16} {:<16}\n",
         edges.join(", "), "updates", "steps", "play", "ego med", "play med", "ego > C", "play > C"
     );
-    let pct = |v: &[f64]| v.iter().map(|x| format!("{:.1}%", 100.0 * x)).collect::<Vec<_>>().join(" ");
+    let pct = |v: &[f64]| v.iter().map(|x| if x.is_nan() { "-".into() } else { format!("{:.1}%", 100.0 * x) }).collect::<Vec<_>>().join(" ");
     for w in windows {
         let n = w.ego_count + w.play_count;
         s += &format!(
@@ -418,6 +419,26 @@ mod tests {
         assert_eq!((w[1].ego_above[0], w[1].play_above[0]), (0.0, 1.0));
         assert!((w[0].ego_median - 0.3).abs() < 1e-12);
         assert!(windows(&[], 10, &[0.2]).is_empty());
+        // A window with one class only: the other's share is unknown, not 0%.
+        let only_ego = windows(&[r(4, 0.5, false)], 10, &[0.2]);
+        assert_eq!(only_ego[0].ego_above, vec![1.0]);
+        assert!(only_ego[0].play_above[0].is_nan() && only_ego[0].play_median.is_nan());
+    }
+
+    #[test]
+    fn windows_take_the_bins_from_the_runs_config_and_reach_the_json() {
+        let dir = tempfile::tempdir().unwrap();
+        let smoke = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
+        std::fs::copy(smoke, dir.path().join("config.toml")).unwrap();
+        let bins = shared::Config::load(std::path::Path::new(smoke), &[]).unwrap().policy.loss_bins;
+        let csv = format!("{HEADER}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,12,0.2,0\n");
+        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
+        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 10 };
+        let c = calibrate(&args).unwrap();
+        assert_eq!(c.windows.iter().map(|w| (w.from, w.ego_count, w.play_count)).collect::<Vec<_>>(), vec![(0, 1, 1), (10, 1, 0)]);
+        assert!(c.windows.iter().all(|w| w.ego_above.len() == bins.len()));
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("calibration.json")).unwrap()).unwrap();
+        assert_eq!(json["windows"].as_array().map(Vec::len), Some(2));
     }
 
     #[test]

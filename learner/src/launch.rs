@@ -100,6 +100,9 @@ pub fn launch(args: &LaunchArgs) -> Result<()> {
     };
     // current_thread on the main thread, and it must stay so: children get their parent-death signal
     // when the thread that spawned them exits (process.rs), and the main thread lives as long as we do.
+    // Before tokio's handlers: iceoryx2's one-time set-up (which shared::termination runs first)
+    // would otherwise replace them when clean_shared_memory opens a node at the end.
+    shared::termination::install().context("installing the SIGINT/SIGTERM handlers")?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(supervise(&config, &run_dir, &resolved, &logs, &plan))
 }

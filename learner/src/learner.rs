@@ -234,7 +234,7 @@ impl Learner {
                 })
                 .context("waiting for actors")?;
             self.idle += waited.elapsed();
-            // Interrupt is any signal, SIGCONT after a Ctrl-Z included: the check above decides.
+            // Interrupt is any caught signal (a SIGCONT, say): the check above decides.
             if matches!(result, WaitSetRunResult::TerminationRequest) {
                 break Stop::Signal;
             }

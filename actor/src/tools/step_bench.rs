@@ -26,7 +26,8 @@ pub fn run(config: &Config, steps: usize) -> anyhow::Result<Stages> {
         if step == warm_up {
             actor.start_timing();
         }
-        actor.step()?;
+        // A termination request ends the bench: stages of a cut-short run are not a measurement.
+        anyhow::ensure!(actor.step()?, "interrupted after {step} steps");
         while subscriber.receive()?.is_some() {}
         credits[1] = actor.stats.contributions;
         Transport::publish_progress(&progress, 0, 1, &credits)?;
