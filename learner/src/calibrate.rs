@@ -241,11 +241,16 @@ pub struct Record {
 
 /// The losses of `losses.csv`: (ego-motion, play), each step once.
 pub fn read_losses(path: &Path, min_policy_version: u64) -> Result<(Vec<f64>, Vec<f64>)> {
+    Ok(split(&read_records(path, min_policy_version)?))
+}
+
+/// Losses of ego-motion steps and of play steps, in record order.
+fn split<'a>(records: impl IntoIterator<Item = &'a Record>) -> (Vec<f64>, Vec<f64>) {
     let (mut ego, mut play) = (Vec::new(), Vec::new());
-    for r in read_records(path, min_policy_version)? {
+    for r in records {
         if r.play { play.push(r.loss) } else { ego.push(r.loss) }
     }
-    Ok((ego, play))
+    (ego, play)
 }
 
 /// The steps of `losses.csv`, each once, in file order.
@@ -306,20 +311,18 @@ pub fn histogram(ego: &[f64], play: &[f64], bins: usize) -> String {
 pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     anyhow::ensure!(args.tail > 0.0 && args.tail < 0.5, "--tail must lie in (0, 0.5)");
     let records = read_records(&args.run_dir.join(LOSSES_CSV), args.min_policy_version)?;
-    let (mut ego, mut play): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
-    for r in &records {
-        if r.play { play.push(r.loss) } else { ego.push(r.loss) }
-    }
+    let (mut ego, mut play) = split(&records);
     ego.sort_by(f64::total_cmp);
     play.sort_by(f64::total_cmp);
     let proposal = propose(&ego, &play, args.tail);
-    let bins = if args.windows > 0 {
+    let (bins, windows) = if args.windows > 0 {
         let config = args.run_dir.join("config.toml");
-        shared::Config::load(&config, &[]).with_context(|| format!("reading the run's loss bins from {}", config.display()))?.policy.loss_bins
+        let bins = shared::Config::load(&config, &[]).with_context(|| format!("reading the run's loss bins from {}", config.display()))?.policy.loss_bins;
+        let windows = windows(&records, args.windows, &bins);
+        (bins, windows)
     } else {
-        Vec::new()
+        (Vec::new(), Vec::new())
     };
-    let windows = if args.windows > 0 { windows(&records, args.windows, &bins) } else { Vec::new() };
     let calibration = Calibration {
         run_dir: args.run_dir.clone(),
         min_policy_version: args.min_policy_version,
