@@ -122,7 +122,11 @@ impl Encoder {
     fn convs(&self, x: &Tensor, mut each: impl FnMut(&Tensor)) -> Tensor {
         let mut x = x.shallow_clone();
         for (i, conv) in self.convs.iter().enumerate() {
-            x = conv.forward(&x).relu(); // [N,C_i,h,w]
+            // ReLU in place: the conv output is ours alone, and conv's backward needs only its
+            // input, so training is unchanged; one [N,C_i,h,w] buffer fewer per layer.
+            let mut y = conv.forward(&x);
+            let _ = y.relu_();
+            x = y; // [N,C_i,h,w]
             if Self::pools_after(i, self.max_pools) {
                 x = x.max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], true); // [N,C_i,ceil(h/2),ceil(w/2)]
             }

@@ -75,13 +75,21 @@ impl SelfModel {
         }
         let action_dim = self.act0.ws.size()[1] - self.hidden;
         let w_a = self.act0.ws.narrow(1, self.hidden, action_dim); // [H,A]
-        let h = (candidates.matmul(&w_a.tr()) + feature_part).relu(); // [K,H]
-        let h = self.act1.forward(&h).relu(); // [K,H]
+        // Bias folded into each product (addmm) and activations in place: the same values as the
+        // plain ops, but each [K,H] layer is written once instead of three times. In the running
+        // system 16 actors' working sets share one L3, so every buffer not written is a miss saved
+        // (notes/issues.md, issue 14).
+        let mut h = feature_part.addmm(candidates, &w_a.tr()); // [K,H]
+        let _ = h.relu_();
+        let mut h = self.act1.bs.as_ref().expect("act1 has a bias").addmm(&h, &self.act1.ws.tr()); // [K,H]
+        let _ = h.relu_();
         let w = self.heads.ws.view([self.horizon, 2, self.hidden]); // [T,2,H]
         let b = self.heads.bs.as_ref().expect("heads have a bias").view([self.horizon, 2]); // [T,2]
         let w_diff = w.select(1, 1) - w.select(1, 0); // [T,H]
         let b_diff = b.select(1, 1) - b.select(1, 0); // [T]
-        (h.matmul(&w_diff.tr()) + b_diff).sigmoid().sum_dim_intlist(&[1i64][..], false, Kind::Float) // [K]
+        let mut p = b_diff.addmm(&h, &w_diff.tr()); // [K,T]
+        let _ = p.sigmoid_();
+        p.sum_dim_intlist(&[1i64][..], false, Kind::Float) // [K]
     }
 
     fn tail(&self, h: &Tensor) -> Tensor {
