@@ -117,3 +117,52 @@ fn campaign_with_eval(plan: &std::path::Path) -> std::process::Command {
     c.arg("campaign").arg("--plan").arg(plan).stdin(Stdio::null());
     c
 }
+
+#[test]
+fn a_run_with_c_from_trains_with_the_c_its_twin_proposes_or_says_why_not() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("campaign.toml");
+    // A wide δ, so the short twin meets play states as well as ego-motion ones.
+    std::fs::write(
+        &path,
+        format!(
+            "config = {:?}\nruns_dir = \"campaign\"\nset = [\"transport.service_prefix=\\\"it-campaign-c\\\"\"]\n\
+             [[run]]\nname = \"twin\"\nvariant = \"ID-RP\"\nseed = 4\nupdates = 20\nset = [\"evaluation.record_losses=true\", \"playroom.delta=4.0\"]\n\
+             [[run]]\nname = \"SP\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 4\nc_from = {{ run = \"twin\", min_policy_version = 5 }}\n",
+            smoke_config()
+        ),
+    )
+    .unwrap();
+    let (code, out) = output(&mut campaign(&path, &[]));
+    let twin = dir.path().join("campaign/twin");
+    let (from, c) = learner::calibrate::proposed_c(&twin).unwrap_or_else(|e| panic!("the campaign calibrates the twin: {e:#}\n{out}"));
+    assert_eq!(from, 5, "read from the plan's min_policy_version on");
+    match c {
+        Some(c) => {
+            assert_eq!(code, 0, "{out}");
+            let config = shared::Config::load(&dir.path().join("campaign/SP/config.toml"), &[]).unwrap();
+            assert_eq!(config.policy.loss_bins, vec![c], "SP trains with its twin's C:\n{out}");
+            // Run again: nothing to train, and the twin is not calibrated a second time.
+            let (code, again) = output(&mut campaign(&path, &[]));
+            assert_eq!(code, 0, "{again}");
+            assert!(!again.contains("==> calibrating"), "{again}");
+        }
+        None => {
+            assert_ne!(code, 0, "overlapping losses stop the campaign:\n{out}");
+            assert!(out.contains("proposes no C") && out.contains("`twin`"), "{out}");
+            assert!(!dir.path().join("campaign/SP").exists(), "SP never trains with another C");
+            // A calibration that did separate (as one committed with the twin would be) is used as
+            // it is on the next call: not made again, and SP trains with its C.
+            let file = twin.join(learner::calibrate::CALIBRATION_JSON);
+            let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+            json["proposal"]["c1"] = serde_json::json!(0.7);
+            std::fs::write(&file, json.to_string()).unwrap();
+            let (code, again) = output(&mut campaign(&path, &[]));
+            assert_eq!(code, 0, "{again}");
+            assert!(!again.contains("==> calibrating"), "{again}");
+            let config = shared::Config::load(&dir.path().join("campaign/SP/config.toml"), &[]).unwrap();
+            assert_eq!(config.policy.loss_bins, vec![0.7], "{again}");
+        }
+    }
+}

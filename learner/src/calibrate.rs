@@ -19,6 +19,8 @@ use serde::Serialize;
 use shared::wire::{HistorySlice, SliceHeader, SliceLayout};
 
 const LOSSES_CSV: &str = "losses.csv";
+/// What `learner calibrate` writes into the run directory it read.
+pub const CALIBRATION_JSON: &str = "calibration.json";
 const HEADER: &str = "actor,incarnation,step,policy_version,loss,play";
 /// The paper's 2-object ID-SP bins {0.28, 0.44, 0.59} as multiples of their first: how |C| = 3 spreads.
 const PAPER_SPREAD: [f64; 3] = [1.0, 0.44 / 0.28, 0.59 / 0.28];
@@ -348,10 +350,21 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     if !calibration.windows.is_empty() {
         print!("{}", windows_table(&calibration.windows, &bins));
     }
-    let path = args.run_dir.join("calibration.json");
+    let path = args.run_dir.join(CALIBRATION_JSON);
     std::fs::write(&path, serde_json::to_string_pretty(&calibration)? + "\n").with_context(|| format!("writing {}", path.display()))?;
     println!("wrote {}", path.display());
     Ok(calibration)
+}
+
+/// The C a run's calibration proposes (|C| = 1, the rule's midpoint), and the policy_version it
+/// read the losses from; `Ok((_, None))` when the two distributions overlap. Read as loose JSON:
+/// the windows may hold NaN, which serde_json writes as null.
+pub fn proposed_c(run_dir: &Path) -> Result<(u64, Option<f64>)> {
+    let path = run_dir.join(CALIBRATION_JSON);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let min_policy_version = json["min_policy_version"].as_u64().with_context(|| format!("{}: no min_policy_version", path.display()))?;
+    Ok((min_policy_version, json["proposal"]["c1"].as_f64()))
 }
 
 #[cfg(test)]
@@ -455,5 +468,22 @@ mod tests {
         std::fs::write(dir.path().join(LOSSES_CSV), format!("{HEADER}\n0,7,10,x,0.1,0\n")).unwrap();
         let e = read_losses(&dir.path().join(LOSSES_CSV), 0).unwrap_err();
         assert!(format!("{e:#}").contains("line 2"), "{e:#}");
+    }
+
+    #[test]
+    fn the_proposed_c_is_read_back_from_what_calibrate_wrote() {
+        // The calibration the campaign's ID twin committed: C = 1.94 from policy_version 1,000 on.
+        let twin = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../results/cpu/campaign/ID-RP-random-twin"));
+        let (from, c) = proposed_c(twin).unwrap();
+        assert_eq!(from, 1000);
+        assert!((c.unwrap() - 1.94).abs() < 0.005, "{c:?}");
+        // Overlapping distributions propose nothing (c1 is null), and windows may hold NaN (null).
+        let dir = tempfile::tempdir().unwrap();
+        let csv = format!("{HEADER}\n0,7,10,1,0.5,0\n0,7,11,1,0.4,1\n0,7,12,1,0.6,0\n0,7,13,1,0.3,1\n");
+        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
+        let args = CalibrateArgs { run_dir: dir.path().into(), min_policy_version: 0, tail: 0.05, windows: 0 };
+        assert!(calibrate(&args).unwrap().proposal.c1.is_none());
+        assert_eq!(proposed_c(dir.path()).unwrap(), (0, None));
+        assert!(format!("{:#}", proposed_c(&dir.path().join("nowhere")).unwrap_err()).contains(CALIBRATION_JSON));
     }
 }

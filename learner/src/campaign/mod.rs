@@ -5,6 +5,7 @@
 //! load and check the plan (every run's config resolves)
 //! make the held-out datasets if they are missing (they are regenerated from their seed)
 //! for each run, in plan order:
+//!     if it takes C from a twin: `learner calibrate` the twin once, train with its proposed C
 //!     while it is short of its updates: `learner launch` it (resuming from its checkpoint)
 //!     once trained: probe the final encoder, export its weights, keep only the newest checkpoint
 //!     rebuild the campaign's report
@@ -22,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
-pub use plan::{LoadedPlan, Plan, PlanError, RunPlan};
+pub use plan::{CFrom, LoadedPlan, Plan, PlanError, RunPlan};
 pub use progress::RunState;
 
 #[derive(Debug, clap::Args)]
@@ -62,12 +63,18 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     for (run, config) in plan.plan.runs.iter().zip(&plan.configs) {
         let dir = plan.run_dir(run);
         let mut state = RunState::read(&plan, run);
+        let mut sets = plan.plan.sets_for(run);
+        if !state.trained() {
+            if let Some(from) = &run.c_from {
+                sets.push(format!("policy.loss_bins=[{}]", steps.calibrated_c(&plan, from)?));
+            }
+        }
         while !state.trained() {
             if steps.should_stop() {
                 return stopped(&states());
             }
             println!("==> training {} ({}, seed {}) from {} to {} updates in {}", run.name, run.variant, run.seed, state.done, run.updates, dir.display());
-            steps.train(&plan, run, config, &dir, args.actors)?;
+            steps.train(&plan, &sets, config, &dir, args.actors)?;
             let before = state.done;
             state = RunState::read(&plan, run);
             if steps.should_stop() {
@@ -142,18 +149,50 @@ impl Steps {
         shared::termination::requested() || self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
-    fn train(&self, plan: &LoadedPlan, run: &RunPlan, config: &shared::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
+    /// `sets`: the run's overrides (`Plan::sets_for`, and a calibrated C).
+    fn train(&self, plan: &LoadedPlan, sets: &[String], config: &shared::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
         let mut cmd = Command::new(&self.exe);
         cmd.arg("launch").arg("--config").arg(&plan.plan.config).arg("--run-dir").arg(dir);
         if crate::run_dir::holds_run(dir).map_err(|e| anyhow::anyhow!("{e}"))?.is_some() {
             cmd.arg("--resume");
         }
-        for set in plan.plan.sets_for(run) {
+        for set in sets {
             cmd.arg("--set").arg(set);
         }
         let actors = actors.unwrap_or(config.training.actors);
         cmd.arg("--set").arg(format!("training.actors={actors}"));
         self.wait(spawn(cmd).context("starting `learner launch`")?, "learner launch")
+    }
+
+    /// The C that `from`'s twin proposes by the rule (|C| = 1), calibrating it first unless its
+    /// calibration.json already read the losses from `from.min_policy_version` on. The twin is an
+    /// earlier run of the plan (the plan check says so), so it is trained by now; its losses.csv
+    /// and calibration.json are committed with it, so a resume on another machine gets the same C.
+    fn calibrated_c(&self, plan: &LoadedPlan, from: &CFrom) -> Result<f64> {
+        let twin = plan.run(&from.run).expect("the plan check found the twin");
+        let dir = plan.run_dir(twin);
+        anyhow::ensure!(RunState::read(plan, twin).trained(), "c_from: `{}` is not trained yet", from.run);
+        let current = crate::calibrate::proposed_c(&dir).ok().filter(|(v, _)| *v == from.min_policy_version);
+        let (_, c) = match current {
+            Some(found) => found,
+            None => {
+                println!("==> calibrating C from {} (losses from policy_version {})", from.run, from.min_policy_version);
+                let mut cmd = Command::new(&self.exe);
+                cmd.arg("calibrate").arg("--run-dir").arg(&dir).arg("--min-policy-version").arg(from.min_policy_version.to_string());
+                self.wait(spawn(cmd).context("starting `learner calibrate`")?, "calibrate")?;
+                if self.should_stop() {
+                    bail!("interrupted during `learner calibrate`; run the campaign again to redo it");
+                }
+                crate::calibrate::proposed_c(&dir)?
+            }
+        };
+        c.with_context(|| {
+            format!(
+                "c_from: the ego-motion and play losses of `{}` overlap, so the rule proposes no C (see {}); give this run a C with set = [\"policy.loss_bins=[...]\"] instead",
+                from.run,
+                dir.join(crate::calibrate::CALIBRATION_JSON).display()
+            )
+        })
     }
 
     /// Probe the final encoder (probe.json records the checkpoint) and export its weights.

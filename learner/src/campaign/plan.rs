@@ -14,6 +14,13 @@
 //! updates = 15000
 //! set = []                         # overrides for this run only
 //! why = "the central pair, seed 0"
+//!
+//! [[run]]                          # C from an earlier run's losses (SPEC §4's rule)
+//! name = "LF-SP-s0"
+//! variant = "LF-SP"
+//! seed = 0
+//! updates = 15000
+//! c_from = { run = "LF-SP-random-twin", min_policy_version = 1000 }
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -56,6 +63,21 @@ pub struct RunPlan {
     /// table, curves and matched comparison, so they are not averaged with the variant's seeds.
     #[serde(default = "yes")]
     pub table: bool,
+    /// Train with C (`policy.loss_bins`) proposed by `learner calibrate` from an earlier run's
+    /// recorded losses, which the campaign computes once that run is trained.
+    #[serde(default)]
+    pub c_from: Option<CFrom>,
+}
+
+/// Where a run's C comes from: a random-policy twin that records its losses.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CFrom {
+    /// An earlier run of the plan with `evaluation.record_losses = true`.
+    pub run: String,
+    /// Losses acted with weights older than this are left out (`learner calibrate
+    /// --min-policy-version`: the rule reads a model "after its first 10–30k steps").
+    pub min_policy_version: u64,
 }
 
 fn yes() -> bool {
@@ -92,7 +114,7 @@ impl LoadedPlan {
         if plan.runs.is_empty() {
             return Err(PlanError::Parse { path: path.into(), message: "lists no [[run]]".into() });
         }
-        let mut configs = Vec::new();
+        let mut configs: Vec<Config> = Vec::new();
         for (i, run) in plan.runs.iter().enumerate() {
             let refuse = |message: String| PlanError::Run { path: path.into(), run: run.name.clone(), message };
             if run.name.is_empty() || !run.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) || run.name.starts_with('.') {
@@ -107,6 +129,17 @@ impl LoadedPlan {
             if let Some(owned) = plan.set.iter().chain(&run.set).find(|a| OWNED_KEYS.iter().any(|k| a.split('=').next().map(str::trim) == Some(*k))) {
                 return Err(refuse(format!("set `{owned}`: the campaign sets this from the run's variant, seed and updates")));
             }
+            if let Some(from) = &run.c_from {
+                let twin = plan.runs[..i].iter().position(|r| r.name == from.run);
+                let Some(twin) = twin else { return Err(refuse(format!("c_from: `{}` is not an earlier run of the plan", from.run))) };
+                if !configs[twin].evaluation.record_losses {
+                    return Err(refuse(format!("c_from: `{}` does not record its losses (set evaluation.record_losses=true)", from.run)));
+                }
+                if let Some(set) = plan.set.iter().chain(&run.set).find(|a| a.split('=').next().map(str::trim) == Some("policy.loss_bins")) {
+                    return Err(refuse(format!("set `{set}`: C comes from c_from")));
+                }
+            }
+            // A c_from run is checked with the profile's C; it trains with the calibrated one.
             let config = Config::load(&plan.config, &plan.sets_for(run))
                 .map_err(|source| PlanError::Config { path: path.into(), run: run.name.clone(), source })?;
             configs.push(config);
@@ -117,6 +150,11 @@ impl LoadedPlan {
     /// The run directory of `run`.
     pub fn run_dir(&self, run: &RunPlan) -> PathBuf {
         self.path.parent().unwrap_or(Path::new(".")).join(&self.plan.runs_dir).join(&run.name)
+    }
+
+    /// The run of this name.
+    pub fn run(&self, name: &str) -> Option<&RunPlan> {
+        self.plan.runs.iter().find(|r| r.name == name)
     }
 }
 
@@ -155,6 +193,7 @@ mod tests {
     }
 
     const RUN: &str = "[[run]]\nname = \"ID-SP-s1\"\nvariant = \"ID-SP\"\nseed = 1\nupdates = 20\n";
+    const TWIN: &str = "[[run]]\nname = \"twin\"\nvariant = \"ID-RP\"\nseed = 4\nupdates = 5\n";
 
     #[test]
     fn a_plan_resolves_every_run_to_its_variant_seed_and_target() {
@@ -169,6 +208,16 @@ mod tests {
     }
 
     #[test]
+    fn a_run_may_take_its_c_from_an_earlier_twin_that_records_its_losses() {
+        let body = format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 2 }}\n");
+        let (_dir, path) = write_plan(&body);
+        let plan = LoadedPlan::load(&path).unwrap();
+        let from = plan.plan.runs[1].c_from.as_ref().unwrap();
+        assert_eq!((from.run.as_str(), from.min_policy_version), ("twin", 2));
+        assert!(plan.run("twin").is_some_and(|r| r.c_from.is_none()));
+    }
+
+    #[test]
     fn a_bad_plan_names_what_is_wrong() {
         let cases = [
             ("", "no [[run]]"),
@@ -179,6 +228,10 @@ mod tests {
             ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"policy.beta=-1\"]\n", "policy.beta"),
             ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nminutes = 3\n", "unknown field `minutes`"),
             ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"training.max_updates=9\"]\n", "the campaign sets this"),
+            (&format!("{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n") as &str, "`twin` is not an earlier run"),
+            (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n") as &str, "does not record its losses"),
+            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_bins=[0.5]\"]\n") as &str, "C comes from c_from"),
+            (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\" }}\n") as &str, "min_policy_version"),
         ];
         for (body, expected) in cases {
             let (_dir, path) = write_plan(body);
