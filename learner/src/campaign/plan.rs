@@ -15,7 +15,7 @@
 //! set = []                         # overrides for this run only
 //! why = "the central pair, seed 0"
 //!
-//! [[run]]                          # C from an earlier run's losses (SPEC §4's rule)
+//! [[run]]                          # C from an earlier run's losses (the supplement's rule)
 //! name = "LF-SP-s0"
 //! variant = "LF-SP"
 //! seed = 0
