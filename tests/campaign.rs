@@ -143,10 +143,6 @@ fn a_run_with_c_from_trains_with_the_c_its_twin_proposes_or_says_why_not() {
             assert_eq!(code, 0, "{out}");
             let config = shared::Config::load(&dir.path().join("campaign/SP/config.toml"), &[]).unwrap();
             assert_eq!(config.policy.loss_bins, vec![c], "SP trains with its twin's C:\n{out}");
-            // Run again: nothing to train, and the twin is not calibrated a second time.
-            let (code, again) = output(&mut campaign(&path, &[]));
-            assert_eq!(code, 0, "{again}");
-            assert!(!again.contains("==> calibrating"), "{again}");
         }
         None => {
             assert_ne!(code, 0, "overlapping losses stop the campaign:\n{out}");

@@ -477,7 +477,7 @@ mod tests {
         let (from, c) = proposed_c(twin).unwrap();
         assert_eq!(from, 1000);
         assert!((c.unwrap() - 1.94).abs() < 0.005, "{c:?}");
-        // Overlapping distributions propose nothing (c1 is null), and windows may hold NaN (null).
+        // Overlapping distributions propose nothing: c1 is written as null and read back as None.
         let dir = tempfile::tempdir().unwrap();
         let csv = format!("{HEADER}\n0,7,10,1,0.5,0\n0,7,11,1,0.4,1\n0,7,12,1,0.6,0\n0,7,13,1,0.3,1\n");
         std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
