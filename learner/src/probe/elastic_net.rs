@@ -100,6 +100,31 @@ pub struct LinearProbe {
     pub converged: bool,
 }
 
+/// G = Q diag(λ) Qᵀ of the symmetric gram, in f64 and returned in G's kind. In f32 LAPACK's
+/// divide-and-conquer eigh failed to converge on real features (ID-SP-s0-three-bins' presence
+/// probe at 15,000 updates: dead units leave many eigenvalues repeated at 0), which ended the
+/// campaign. Should f64 fail too, G + εI is decomposed instead, with ε growing from 1e-12 of G's
+/// mean diagonal: it has G's eigenvectors and G's eigenvalues plus ε, so subtracting ε gives back
+/// G's decomposition.
+fn eigh(gram: &Tensor) -> (Tensor, Tensor) {
+    let g = gram.to_kind(Kind::Double);
+    let d = g.size()[0];
+    let scale = if d == 0 { 1.0 } else { g.diagonal(0, 0, 1).mean(Kind::Double).double_value(&[]).abs().max(1e-30) };
+    let mut last = None;
+    for epsilon in [0.0, 1e-12, 1e-9, 1e-6].map(|e| e * scale) {
+        let shifted = if epsilon == 0.0 { g.shallow_clone() } else { &g + Tensor::eye(d, (Kind::Double, g.device())) * epsilon };
+        // eigh reads one triangle; rounding can make the two differ, so it is told which.
+        match shifted.f_linalg_eigh("L") {
+            Ok((values, vectors)) => return ((values - epsilon).to_kind(gram.kind()), vectors.to_kind(gram.kind())),
+            Err(e) => {
+                tracing::warn!(epsilon, error = %e.to_string().lines().next().unwrap_or(""), "eigh of the probe's gram did not converge; shifting it");
+                last = Some(e);
+            }
+        }
+    }
+    panic!("eigh of the probe's {d}×{d} gram failed even shifted by 1e-6 of its diagonal: {}", last.expect("an attempt failed"))
+}
+
 impl Design {
     /// Standardise `x` [N,D] (f32 or f64) on itself.
     pub fn new(x: &Tensor) -> Design {
@@ -107,8 +132,7 @@ impl Design {
         let x = standardizer.apply(x).contiguous();
         let (n, d) = (x.size()[0], x.size()[1]);
         let gram = if n == 0 { Tensor::zeros([d, d], (x.kind(), x.device())) } else { x.tr().matmul(&x) / n as f64 }; // [D,D]
-        // eigh reads one triangle; rounding can make the two differ, so it is told which.
-        let (eigenvalues, eigenvectors) = gram.linalg_eigh("L"); // [D], [D,D]
+        let (eigenvalues, eigenvectors) = eigh(&gram); // [D], [D,D]
         let top = if d == 0 { 0.0 } else { eigenvalues.max().double_value(&[]) };
         let curvature = if top > 1e-30 { top * 1.01 } else { 1.0 };
         Design { x, standardizer, gram, eigenvalues, eigenvectors, curvature }
