@@ -33,8 +33,10 @@ const STAGE_LOG_EVERY: u64 = 1000;
 /// Mixed into the scene seed for the slice-cutting RNG, so it draws a stream of its own.
 const SLICE_RNG: u64 = 0x5eed_511c;
 
+mod decisions;
 mod seeds;
 mod window;
+use decisions::{Decisions, StateKind};
 use window::Window;
 
 /// Counters an actor reports with every slice (cumulative since it started).
@@ -121,6 +123,8 @@ pub struct ActorLoop {
     credit_waited: f64,
     /// Wall seconds spent waiting for credits since the last stage log.
     credit_waited_logged: f64,
+    /// The policy's decisions since the last stage log, by kind of state.
+    decisions: Decisions,
 }
 
 impl ActorLoop {
@@ -161,6 +165,7 @@ impl ActorLoop {
             timer: None,
             credit_waited: 0.0,
             credit_waited_logged: 0.0,
+            decisions: Decisions::default(),
         })
     }
 
@@ -185,6 +190,7 @@ impl ActorLoop {
             }
             if self.step % STAGE_LOG_EVERY == 0 {
                 self.log_stages(log_started.elapsed().as_secs_f64());
+                self.decisions.log(self.id, self.weights_state.policy_version.unwrap_or(0));
                 log_started = Instant::now();
             }
         }
@@ -236,7 +242,10 @@ impl ActorLoop {
         // Act on o_t (random until the history holds two frames of this scene).
         let codes = &self.window.codes;
         let prev = (codes.len() >= 2).then(|| &codes[codes.len() - 2]);
-        let action = self.policy.act(&self.models, prev, codes.back().expect("o_t encoded"));
+        let (action, decision) = self.policy.decide(&self.models, prev, codes.back().expect("o_t encoded"));
+        if let Some(d) = decision {
+            self.decisions.record(StateKind::of(self.playroom.ground_truth()), &d);
+        }
         lap(&mut self.timer, |s| &mut s.policy);
         let physics = self.playroom.step_physics(&action);
         lap(&mut self.timer, |s| &mut s.physics);

@@ -27,15 +27,24 @@ impl Policy {
 
     /// Choose a_t from the encodings of o_{t−1} (None until the history holds two frames) and o_t.
     pub fn act(&self, models: &Models, prev: Option<&Encoding>, cur: &Encoding) -> Vec<f32> {
+        self.decide(models, prev, cur).0
+    }
+
+    /// `act`, and what the decision looked like when the self-model made it (None when the
+    /// action was uniform).
+    pub fn decide(&self, models: &Models, prev: Option<&Encoding>, cur: &Encoding) -> (Vec<f32>, Option<Decision>) {
         tch::no_grad(|| {
-            let action = match prev {
+            let (action, decision) = match prev {
                 Some(prev) if self.self_model => {
                     let candidates = self.uniform(self.candidates, models); // [K,A]
-                    candidates.get(self.choose(models, prev, cur, &candidates))
+                    let scores = score_candidates(models, prev, cur, &candidates); // [K]
+                    let chosen = sample_boltzmann(&scores, self.beta);
+                    let sigma = Vec::<f32>::try_from(scores.to_device(tch::Device::Cpu)).expect("f32 scores");
+                    (candidates.get(chosen), Some(Decision::new(&sigma, self.beta, chosen as usize)))
                 }
-                _ => self.uniform(1, models).get(0),
+                _ => (self.uniform(1, models).get(0), None),
             }; // [A]
-            Vec::<f32>::try_from(action.to_device(tch::Device::Cpu)).expect("f32 action")
+            (Vec::<f32>::try_from(action.to_device(tch::Device::Cpu)).expect("f32 action"), decision)
         })
     }
 
@@ -47,6 +56,41 @@ impl Policy {
 
     fn uniform(&self, k: i64, models: &Models) -> Tensor {
         Tensor::rand([k, self.action_dim], (Kind::Float, models.device())) * 2.0 - 1.0 // [K,A] in [−1,1)
+    }
+}
+
+/// One decision of the curious policy: σ of the chosen candidate and of all K, and how many
+/// candidates π ∝ exp(β σ) effectively chose among — exp of its entropy, K when σ is flat and 1
+/// when one candidate takes all. What drives behaviour is σ's spread over the candidates times β,
+/// not its level: a self-model that rates every action alike acts at random, however high it rates
+/// them (issue 15, item 6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    pub sigma_chosen: f64,
+    pub sigma_mean: f64,
+    /// max − min of σ over the candidates.
+    pub sigma_spread: f64,
+    pub effective_candidates: f64,
+}
+
+impl Decision {
+    /// From the K candidates' σ, β, and the index sampled.
+    pub fn new(sigma: &[f32], beta: f64, chosen: usize) -> Decision {
+        let (lo, hi) = sigma.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &s| {
+            (lo.min(f64::from(s)), hi.max(f64::from(s)))
+        });
+        let mean = sigma.iter().map(|&s| f64::from(s)).sum::<f64>() / sigma.len() as f64;
+        // H(π) = log Z − E_π[βσ − m] with the logits shifted by their max m, so exp never overflows.
+        let shifted: Vec<f64> = sigma.iter().map(|&s| beta * (f64::from(s) - hi)).collect();
+        let z: f64 = shifted.iter().map(|x| x.exp()).sum();
+        let mean_logit = shifted.iter().map(|x| x.exp() * x).sum::<f64>() / z;
+        let entropy = z.ln() - mean_logit;
+        Decision {
+            sigma_chosen: f64::from(sigma[chosen]),
+            sigma_mean: mean,
+            sigma_spread: hi - lo,
+            effective_candidates: if entropy.is_finite() { entropy.exp() } else { sigma.len() as f64 },
+        }
     }
 }
 

@@ -4,7 +4,7 @@ use tch::{Device, Kind, Tensor};
 
 use super::{random_batch, smoke};
 use crate::config::Variant;
-use crate::model::{sample_boltzmann, score_candidates, Models, Policy, SelfModel};
+use crate::model::{sample_boltzmann, score_candidates, Decision, Models, Policy, SelfModel};
 
 #[test]
 fn batched_candidate_scores_equal_separate_calls() {
@@ -156,4 +156,53 @@ fn non_finite_scores_give_a_uniform_choice_instead_of_a_panic() {
     let action = Policy::new(&config).act(&models, Some(&codes.row(0)), &codes.row(1));
     assert_eq!(action.len(), config.action_dim());
     assert!(action.iter().all(|x| (-1.0..=1.0).contains(x)), "{action:?}");
+}
+
+/// A decision's summary: flat σ leaves all K candidates in play, a dominant one leaves one, and in
+/// between exp(H(π)) is what the softmax of β σ gives.
+#[test]
+fn a_decision_says_how_many_candidates_the_policy_chose_among() {
+    let flat = Decision::new(&[2.0; 8], 5.0, 3);
+    assert_eq!((flat.sigma_chosen, flat.sigma_mean, flat.sigma_spread), (2.0, 2.0, 0.0));
+    assert!((flat.effective_candidates - 8.0).abs() < 1e-9, "{flat:?}");
+
+    let sigma = [0.0f32, 1.0, 3.0, 0.5];
+    let beta = 1.5;
+    let w: Vec<f64> = sigma.iter().map(|&s| (beta * f64::from(s)).exp()).collect();
+    let z: f64 = w.iter().sum();
+    let entropy: f64 = w.iter().map(|x| -(x / z) * (x / z).ln()).sum();
+    let d = Decision::new(&sigma, beta, 2);
+    assert_eq!((d.sigma_chosen, d.sigma_mean, d.sigma_spread), (3.0, 1.125, 3.0));
+    assert!((d.effective_candidates - entropy.exp()).abs() < 1e-9, "{d:?} against {}", entropy.exp());
+
+    // β σ of 1000 would overflow exp; the shift by the maximum keeps it finite.
+    let sharp = Decision::new(&[0.0, 200.0, 0.0], 5.0, 1);
+    assert!((sharp.effective_candidates - 1.0).abs() < 1e-9, "{sharp:?}");
+}
+
+/// `decide` reports a decision only when the self-model made it, and acts as `act` does.
+#[test]
+fn decide_reports_the_self_models_decisions_only() {
+    let _rng = super::rng_lock();
+    for variant in [Variant::IdSp, Variant::IdRp] {
+        let config = smoke(variant);
+        tch::manual_seed(10);
+        let models = Models::new(&config, Device::Cpu);
+        let policy = Policy::new(&config);
+        let codes = models.encode(&random_batch(&config, 1).frames.select(0, 0)); // [3,H,W,3]
+        let (prev, cur) = (codes.row(0), codes.row(1));
+        assert!(policy.decide(&models, None, &cur).1.is_none(), "{variant}: no decision before two frames");
+        tch::manual_seed(13);
+        let (action, decision) = policy.decide(&models, Some(&prev), &cur);
+        tch::manual_seed(13);
+        assert_eq!(action, policy.act(&models, Some(&prev), &cur), "{variant}");
+        match (variant.uses_self_model_policy(), decision) {
+            (true, Some(d)) => {
+                assert!(d.effective_candidates >= 1.0 && d.effective_candidates <= config.policy.candidates as f64, "{d:?}");
+                assert!(d.sigma_spread >= 0.0 && d.sigma_mean.is_finite(), "{d:?}");
+            }
+            (false, None) => {}
+            (sp, d) => panic!("{variant}: self-model policy {sp}, decision {d:?}"),
+        }
+    }
 }
