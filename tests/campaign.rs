@@ -162,3 +162,36 @@ fn a_run_with_c_from_trains_with_the_c_its_twin_proposes_or_says_why_not() {
         }
     }
 }
+
+#[test]
+fn a_continued_run_starts_where_the_earlier_one_ended_and_leaves_it_as_it_was() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("campaign.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "config = {:?}\nruns_dir = \"campaign\"\nset = [\"transport.service_prefix=\\\"it-campaign-long\\\"\"]\n\
+             [[run]]\nname = \"A\"\nvariant = \"ID-RP\"\nseed = 2\nupdates = 6\nset = [\"policy.beta=2.0\"]\n\
+             [[run]]\nname = \"A-long\"\nvariant = \"ID-RP\"\nseed = 2\nupdates = 14\ncontinues = \"A\"\n",
+            smoke_config()
+        ),
+    )
+    .unwrap();
+    let (code, out) = output(&mut campaign(&path, &[]));
+    assert_eq!(code, 0, "{out}");
+    let (a, long) = (dir.path().join("campaign/A"), dir.path().join("campaign/A-long"));
+    assert_eq!(newest_checkpoint(&a), 6, "the earlier run stays at its target:\n{out}");
+    assert!(newest_checkpoint(&long) >= 14, "{out}");
+
+    assert_eq!(column(&metrics(&a), "update").last(), Some(&6.0), "and its rows are its own");
+
+    let resumed: Vec<_> = log_events(&log(&long, "learner"), "resumed").into_iter().filter(|e| e.contains_key("checkpoint")).collect();
+    assert_eq!(resumed.len(), 1, "the continued run resumed, it did not start over: {resumed:?}\n{out}");
+    assert_eq!(field(&resumed[0], "policy_version"), 6, "{resumed:?}");
+    let updates = column(&metrics(&long), "update");
+    assert_eq!(updates.first(), Some(&1.0), "its curves hold the earlier run's rows");
+    assert!(updates.windows(2).all(|w| w[1] > w[0]) && updates.last() >= Some(&14.0), "{updates:?}");
+    let config = shared::Config::load(&long.join("config.toml"), &[]).unwrap();
+    assert_eq!((config.policy.beta, config.training.max_updates), (2.0, Some(14)), "the earlier run's overrides carry over");
+}

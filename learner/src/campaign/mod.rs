@@ -6,6 +6,7 @@
 //! make the held-out datasets if they are missing (they are regenerated from their seed)
 //! for each run, in plan order:
 //!     if it takes C from a twin: `learner calibrate` the twin once, train with its proposed C
+//!     if it continues an earlier run: start from that run's final checkpoint and rows
 //!     while it is short of its updates: `learner launch` it (resuming from its checkpoint)
 //!     once trained: probe the final encoder, export its weights, keep only the newest checkpoint
 //!     rebuild the campaign's report
@@ -69,6 +70,12 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
                 sets.push(format!("policy.loss_bins=[{}]", steps.calibrated_c(&plan, from)?));
             }
         }
+        if let Some(source) = run.continues.as_deref().and_then(|name| plan.run(name)) {
+            if state.done == 0 {
+                continue_from(&plan.run_dir(source), &dir).with_context(|| format!("{}: starting from {}", run.name, source.name))?;
+                state = RunState::read(&plan, run);
+            }
+        }
         while !state.trained() {
             if steps.should_stop() {
                 return stopped(&states());
@@ -107,6 +114,31 @@ fn stopped(states: &[RunState]) -> Result<()> {
     println!("==> campaign stopped; run the same command again to continue");
     print!("{}", progress::table(states));
     Ok(())
+}
+
+/// Start `dir` where the trained run in `source` ended: its rows of metrics.csv and validation.csv
+/// (so curves and the time to attention span the whole training), then its newest checkpoint, which
+/// `learner launch --resume` continues. The checkpoint comes last and every copy is atomic, so an
+/// interruption leaves `dir` without a checkpoint and the next call copies again.
+fn continue_from(source: &Path, dir: &Path) -> Result<()> {
+    let checkpoint = crate::checkpoint::list(&source.join("checkpoints")).into_iter().next().context("it has no checkpoint")?;
+    std::fs::create_dir_all(dir.join("checkpoints"))?;
+    for name in [crate::metrics::CSV, crate::validation::CSV] {
+        if source.join(name).exists() {
+            copy_atomically(&source.join(name), &dir.join(name))?;
+        }
+    }
+    let name = checkpoint.file_name().context("a checkpoint file name")?;
+    copy_atomically(&checkpoint, &dir.join("checkpoints").join(name))?;
+    println!("==> {} starts from {}", dir.display(), checkpoint.display());
+    Ok(())
+}
+
+fn copy_atomically(from: &Path, to: &Path) -> Result<()> {
+    let tmp = to.with_file_name(format!(".{}.tmp", to.file_name().unwrap_or_default().to_string_lossy()));
+    std::fs::copy(from, &tmp).with_context(|| format!("copying {} to {}", from.display(), tmp.display()))?;
+    std::fs::File::open(&tmp)?.sync_all()?;
+    std::fs::rename(&tmp, to).with_context(|| format!("renaming {} to {}", tmp.display(), to.display()))
 }
 
 /// Keep only the newest checkpoint of a trained run: what a later session needs to continue it

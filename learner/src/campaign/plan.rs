@@ -21,6 +21,13 @@
 //! seed = 0
 //! updates = 15000
 //! c_from = { run = "LF-SP-random-twin", min_policy_version = 1000 }
+//!
+//! [[run]]                          # an earlier run trained on, in a directory of its own
+//! name = "ID-SP-s0-40k"
+//! variant = "ID-SP"
+//! seed = 0
+//! updates = 40000
+//! continues = "ID-SP-s0"
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -67,6 +74,12 @@ pub struct RunPlan {
     /// recorded losses, which the campaign computes once that run is trained.
     #[serde(default)]
     pub c_from: Option<CFrom>,
+    /// Train an earlier run of the plan (same variant and seed) further, in this run's directory:
+    /// the campaign copies its final checkpoint, metrics and validation rows here and resumes, with
+    /// its overrides and then this run's own. The earlier run stays at its target, so the table
+    /// keeps comparing every agent at matched training (issue 15, item 5).
+    #[serde(default)]
+    pub continues: Option<String>,
 }
 
 /// Where a run's C comes from: a random-policy twin that records its losses.
@@ -139,6 +152,23 @@ impl LoadedPlan {
                     return Err(refuse(format!("set `{set}`: C comes from c_from")));
                 }
             }
+            if let Some(name) = &run.continues {
+                let Some(source) = plan.runs[..i].iter().find(|r| &r.name == name) else {
+                    return Err(refuse(format!("continues: `{name}` is not an earlier run of the plan")));
+                };
+                if (source.variant.as_str(), source.seed) != (run.variant.as_str(), run.seed) {
+                    return Err(refuse(format!(
+                        "continues: `{name}` is {} seed {}, this run {} seed {}; a continued run keeps its variant and seed",
+                        source.variant, source.seed, run.variant, run.seed
+                    )));
+                }
+                if run.updates <= source.updates {
+                    return Err(refuse(format!("continues: updates ({}) must be more than `{name}`'s {}", run.updates, source.updates)));
+                }
+                if source.c_from.is_some() || run.c_from.is_some() {
+                    return Err(refuse("continues: not with c_from (the continued run's C would have to be found again)".into()));
+                }
+            }
             // A c_from run is checked with the profile's C; it trains with the calibrated one.
             let config = Config::load(&plan.config, &plan.sets_for(run))
                 .map_err(|source| PlanError::Config { path: path.into(), run: run.name.clone(), source })?;
@@ -171,6 +201,17 @@ impl Plan {
             format!("transport.service_prefix={}", toml_string(&format!("playroom-campaign-{}", run.name))),
         ];
         sets.extend(self.set.iter().cloned());
+        sets.extend(self.own_sets(run));
+        sets
+    }
+
+    /// The run's own overrides, after those of the runs it continues (oldest first).
+    fn own_sets(&self, run: &RunPlan) -> Vec<String> {
+        let mut sets = match run.continues.as_deref().and_then(|name| self.runs.iter().find(|r| r.name == name)) {
+            // The plan check makes the continued run an earlier one, so the chain ends.
+            Some(source) => self.own_sets(source),
+            None => Vec::new(),
+        };
         sets.extend(run.set.iter().cloned());
         sets
     }
@@ -217,6 +258,20 @@ mod tests {
         assert!(plan.run("twin").is_some_and(|r| r.c_from.is_none()));
     }
 
+    const LONG: &str = "[[run]]\nname = \"long\"\nvariant = \"ID-SP\"\nseed = 1\nupdates = 40\ncontinues = \"ID-SP-s1\"\n";
+
+    #[test]
+    fn a_continued_run_trains_with_the_earlier_runs_overrides_then_its_own() {
+        let body = format!("{RUN}set = [\"policy.beta=2.0\", \"evaluation.record_losses=true\"]\n{LONG}set = [\"evaluation.record_losses=false\"]\n");
+        let (_dir, path) = write_plan(&body);
+        let plan = LoadedPlan::load(&path).unwrap();
+        let long = &plan.configs[1];
+        assert_eq!((long.training.seed, long.training.max_updates, long.policy.beta), (1, Some(40), 2.0), "the earlier run's overrides carry over");
+        assert!(!long.evaluation.record_losses, "and its own come after them");
+        assert!(plan.configs[0].evaluation.record_losses);
+        assert_eq!(plan.plan.runs[1].continues.as_deref(), Some("ID-SP-s1"));
+    }
+
     #[test]
     fn a_bad_plan_names_what_is_wrong() {
         let cases = [
@@ -232,6 +287,10 @@ mod tests {
             (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n") as &str, "does not record its losses"),
             (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_bins=[0.5]\"]\n") as &str, "C comes from c_from"),
             (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\" }}\n") as &str, "min_policy_version"),
+            (&format!("{RUN}continues = \"later\"\n") as &str, "continues: `later` is not an earlier run"),
+            (&format!("{RUN}{}", LONG.replace("seed = 1", "seed = 2")) as &str, "keeps its variant and seed"),
+            (&format!("{RUN}{}", LONG.replace("updates = 40", "updates = 20")) as &str, "must be more than `ID-SP-s1`'s 20"),
+            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n{LONG}") as &str, "not with c_from"),
         ];
         for (body, expected) in cases {
             let (_dir, path) = write_plan(body);
