@@ -264,9 +264,9 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         let _ = writeln!(md, "Wall time of the whole reproduction: {:.0} minutes.", w / 60.0);
     }
     let trained: Vec<String> =
-        runs.iter().filter_map(|r| r.minutes.map(|m| format!("{} {m:.1} min ({} updates)", r.variant, r.updates))).collect();
+        runs.iter().filter_map(|r| r.minutes.map(|m| format!("{} {m:.1} min ({} updates)", run_label(r), r.updates))).collect();
     if !trained.is_empty() {
-        let _ = writeln!(md, "Learner time per variant, as measured from its metrics: {}.", trained.join(", "));
+        let _ = writeln!(md, "Learner time per run, as measured from its metrics: {}.", trained.join(", "));
     } else if let Some(m) = args.minutes {
         let _ = writeln!(md, "Each variant trained for {m} minutes.");
     }
@@ -299,13 +299,25 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     md.push_str("\n```\n\n");
     if let Some(dir) = args.run_dirs.first() {
         let config = std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default();
-        md.push_str("The config of the first run (the others differ in `model.variant` and the service prefix):\n\n```toml\n");
+        md.push_str(
+            "The config of the first run (each run's own is its `config.toml`; they differ in `model.variant`, \
+             `training.seed`, the overrides of their plan or command and the service prefix):\n\n```toml\n",
+        );
         md.push_str(&config);
         md.push_str("```\n");
     }
     std::fs::write(args.out.join("report.md"), md)?;
     print!("{}", attention_section(&runs));
     Ok(())
+}
+
+/// A run as the report names it: its directory, and the variant when the name does not say it.
+fn run_label(r: &RunFigures) -> String {
+    if r.name.is_empty() || r.name == r.variant {
+        r.variant.clone()
+    } else {
+        format!("{} ({})", r.name, r.variant)
+    }
 }
 
 /// One line per run: when it began to attend to objects, and whether it kept on.
