@@ -173,7 +173,7 @@ fn a_continued_run_starts_where_the_earlier_one_ended_and_leaves_it_as_it_was() 
         format!(
             "config = {:?}\nruns_dir = \"campaign\"\nset = [\"transport.service_prefix=\\\"it-campaign-long\\\"\"]\n\
              [[run]]\nname = \"A\"\nvariant = \"ID-RP\"\nseed = 2\nupdates = 6\nset = [\"policy.beta=2.0\"]\n\
-             [[run]]\nname = \"A-long\"\nvariant = \"ID-RP\"\nseed = 2\nupdates = 14\ncontinues = \"A\"\n",
+             [[run]]\nname = \"A-long\"\nvariant = \"ID-RP\"\nseed = 2\nupdates = 14\ncontinues = \"A\"\ntable = false\n",
             smoke_config()
         ),
     )
@@ -194,4 +194,39 @@ fn a_continued_run_starts_where_the_earlier_one_ended_and_leaves_it_as_it_was() 
     assert!(updates.windows(2).all(|w| w[1] > w[0]) && updates.last() >= Some(&14.0), "{updates:?}");
     let config = shared::Config::load(&long.join("config.toml"), &[]).unwrap();
     assert_eq!((config.policy.beta, config.training.max_updates), (2.0, Some(14)), "the earlier run's overrides carry over");
+}
+
+#[test]
+fn a_failed_evaluation_does_not_hold_up_the_runs_after_it_and_is_retried() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let header = format!(
+        "config = {:?}\nruns_dir = \"campaign\"\nset = [\"transport.service_prefix=\\\"it-campaign-fail\\\"\", \"evaluation.dataset_dir=\\\"{}\\\"\"]\n\
+         [[run]]\nname = \"A\"\nvariant = \"ID-RP\"\nseed = 5\nupdates = 6\n",
+        smoke_config(),
+        data.display()
+    );
+    let path = dir.path().join("campaign.toml");
+    // A first plan of A alone, trained without evaluation, makes the held-out datasets.
+    std::fs::write(&path, &header).unwrap();
+    let (code, out) = output(&mut campaign(&path, &[]));
+    assert_eq!(code, 0, "{out}");
+
+    // The probe's training split goes missing: A's evaluation fails, B still trains.
+    let (split, aside) = (data.join("presence/train"), data.join("presence/train.aside"));
+    std::fs::rename(&split, &aside).unwrap();
+    std::fs::write(&path, format!("{header}[[run]]\nname = \"B\"\nvariant = \"ID-RP\"\nseed = 6\nupdates = 6\n")).unwrap();
+    let (code, out) = output(&mut campaign_with_eval(&path));
+    assert_ne!(code, 0, "a failed evaluation is not a success:\n{out}");
+    assert!(out.contains("==> evaluating A failed") && out.contains("going on with the next run"), "{out}");
+    assert_eq!(newest_checkpoint(&dir.path().join("campaign/B")), 6, "B trained after A's evaluation failed:\n{out}");
+    assert!(out.contains("evaluation failed for 2 run(s)") && out.contains("A: ") && out.contains("B: "), "{out}");
+
+    // With the split back, the next call evaluates both and trains nothing.
+    std::fs::rename(&aside, &split).unwrap();
+    let (code, again) = output(&mut campaign_with_eval(&path));
+    assert_eq!(code, 0, "{again}");
+    assert!(!again.contains("==> training") && again.contains("==> evaluating A") && again.contains("==> evaluating B"), "{again}");
+    assert!(again.contains("2 of 2 runs done"), "{again}");
 }

@@ -61,6 +61,7 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     // Before any training: without them a run trains without live validation, and its curves
     // cannot be made afterwards (only the newest checkpoint is kept).
     steps.datasets(&plan.plan.config, &plan.plan.set)?;
+    let mut failed: Vec<String> = Vec::new();
     for (run, config) in plan.plan.runs.iter().zip(&plan.configs) {
         let dir = plan.run_dir(run);
         let mut state = RunState::read(&plan, run);
@@ -78,14 +79,14 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
         }
         while !state.trained() {
             if steps.should_stop() {
-                return stopped(&states());
+                return stopped(&states(), &failed);
             }
             println!("==> training {} ({}, seed {}) from {} to {} updates in {}", run.name, run.variant, run.seed, state.done, run.updates, dir.display());
             steps.train(&plan, &sets, config, &dir, args.actors)?;
             let before = state.done;
             state = RunState::read(&plan, run);
             if steps.should_stop() {
-                return stopped(&states());
+                return stopped(&states(), &failed);
             }
             if state.done <= before && !state.trained() {
                 bail!("{}: `learner launch` ended without progress ({} updates); see {}", run.name, state.done, dir.join("logs").display());
@@ -93,10 +94,20 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
         }
         if !args.skip_eval && !state.evaluated {
             if steps.should_stop() {
-                return stopped(&states());
+                return stopped(&states(), &failed);
             }
             println!("==> evaluating {} at {} updates", run.name, state.done);
-            steps.evaluate(&dir)?;
+            if let Err(e) = steps.evaluate(&dir) {
+                if steps.should_stop() {
+                    return stopped(&states(), &failed);
+                }
+                // One run's evaluation must not hold up the training of the rest (a probe's LAPACK
+                // failure once ended a campaign and left the machine idle); the next call
+                // evaluates it again, and this one ends non-zero saying so.
+                println!("==> evaluating {} failed: {e:#}\n    going on with the next run", run.name);
+                failed.push(format!("{}: {e:#}", run.name));
+                continue;
+            }
             prune_to_newest(&dir.join("checkpoints"));
             steps.report(&plan)?;
             progress::mark_evaluated(&dir, state.done).with_context(|| format!("writing {}", dir.join(progress::EVALUATED).display()))?;
@@ -107,23 +118,33 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
         steps.report(&plan)?;
     }
     print!("{}", progress::table(&states()));
-    Ok(())
+    evaluations_failed(&failed)
 }
 
-fn stopped(states: &[RunState]) -> Result<()> {
+fn stopped(states: &[RunState], failed: &[String]) -> Result<()> {
     println!("==> campaign stopped; run the same command again to continue");
     print!("{}", progress::table(states));
-    Ok(())
+    evaluations_failed(failed)
 }
 
-/// Start `dir` where the trained run in `source` ended: its rows of metrics.csv and validation.csv
-/// (so curves and the time to attention span the whole training), then its newest checkpoint, which
-/// `learner launch --resume` continues. The checkpoint comes last and every copy is atomic, so an
-/// interruption leaves `dir` without a checkpoint and the next call copies again.
+/// Whether any run's evaluation failed in this call: then the call ends non-zero, naming them.
+fn evaluations_failed(failed: &[String]) -> Result<()> {
+    if failed.is_empty() {
+        return Ok(());
+    }
+    bail!("evaluation failed for {} run(s); run the campaign again to retry:\n  {}", failed.len(), failed.join("\n  "))
+}
+
+/// Start `dir` where the trained run in `source` ended: its config.toml (so `--resume` refuses a
+/// continuation that would train the checkpoint under another experiment), its rows of metrics.csv
+/// and validation.csv (so curves and the time to attention span the whole training), then its
+/// newest checkpoint, which `learner launch --resume` continues. The checkpoint comes last and
+/// every copy is atomic, so an interruption leaves `dir` without a checkpoint and the next call
+/// copies again.
 fn continue_from(source: &Path, dir: &Path) -> Result<()> {
     let checkpoint = crate::checkpoint::list(&source.join("checkpoints")).into_iter().next().context("it has no checkpoint")?;
     std::fs::create_dir_all(dir.join("checkpoints"))?;
-    for name in [crate::metrics::CSV, crate::validation::CSV] {
+    for name in [shared::config::RESOLVED_TOML, crate::metrics::CSV, crate::validation::CSV] {
         if source.join(name).exists() {
             copy_atomically(&source.join(name), &dir.join(name))?;
         }

@@ -28,6 +28,7 @@
 //! seed = 0
 //! updates = 40000
 //! continues = "ID-SP-s0"
+//! table = false                    # its seed is in the table already, at 15,000
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -76,7 +77,8 @@ pub struct RunPlan {
     pub c_from: Option<CFrom>,
     /// Train an earlier run of the plan (same variant and seed) further, in this run's directory:
     /// the campaign copies its final checkpoint, metrics and validation rows here and resumes, with
-    /// its overrides and then this run's own. The earlier run stays at its target, so the table
+    /// its overrides and then this run's own. The earlier run stays at its target, and the
+    /// continued one (the same seed again) stays out of the table (`table = false`), so the table
     /// keeps comparing every agent at matched training (issue 15, item 5).
     #[serde(default)]
     pub continues: Option<String>,
@@ -164,6 +166,9 @@ impl LoadedPlan {
                 }
                 if run.updates <= source.updates {
                     return Err(refuse(format!("continues: updates ({}) must be more than `{name}`'s {}", run.updates, source.updates)));
+                }
+                if run.table {
+                    return Err(refuse(format!("continues: set table = false (this run repeats `{name}`'s seed, which the table already holds)")));
                 }
                 if source.c_from.is_some() || run.c_from.is_some() {
                     return Err(refuse("continues: not with c_from (the continued run's C would have to be found again)".into()));
@@ -258,7 +263,7 @@ mod tests {
         assert!(plan.run("twin").is_some_and(|r| r.c_from.is_none()));
     }
 
-    const LONG: &str = "[[run]]\nname = \"long\"\nvariant = \"ID-SP\"\nseed = 1\nupdates = 40\ncontinues = \"ID-SP-s1\"\n";
+    const LONG: &str = "[[run]]\nname = \"long\"\nvariant = \"ID-SP\"\nseed = 1\nupdates = 40\ncontinues = \"ID-SP-s1\"\ntable = false\n";
 
     #[test]
     fn a_continued_run_trains_with_the_earlier_runs_overrides_then_its_own() {
@@ -291,6 +296,7 @@ mod tests {
             (&format!("{RUN}{}", LONG.replace("seed = 1", "seed = 2")) as &str, "keeps its variant and seed"),
             (&format!("{RUN}{}", LONG.replace("updates = 40", "updates = 20")) as &str, "must be more than `ID-SP-s1`'s 20"),
             (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n{LONG}") as &str, "not with c_from"),
+            (&format!("{RUN}{}", LONG.replace("table = false\n", "")) as &str, "set table = false"),
         ];
         for (body, expected) in cases {
             let (_dir, path) = write_plan(body);

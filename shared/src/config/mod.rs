@@ -17,6 +17,9 @@ pub use validate::validate;
 
 use serde::{Deserialize, Serialize};
 
+/// The resolved config a run directory holds: what the run trains with, every default filled in.
+pub const RESOLVED_TOML: &str = "config.toml";
+
 /// Everything one run needs, one section per component.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -96,13 +99,13 @@ impl Config {
         toml::to_string_pretty(self).expect("a validated Config always serialises")
     }
 
-    /// Write the resolved config as `config.toml` into a run directory (created if missing), through a
+    /// Write the resolved config as [`RESOLVED_TOML`] into a run directory (created if missing), through a
     /// temporary file and a rename so a crash never leaves half a file.
     pub fn write_resolved(&self, run_dir: &Path) -> Result<PathBuf, ConfigError> {
-        let path = run_dir.join("config.toml");
+        let path = run_dir.join(RESOLVED_TOML);
         let write = || -> std::io::Result<()> {
             std::fs::create_dir_all(run_dir)?;
-            let tmp = run_dir.join(".config.toml.tmp");
+            let tmp = run_dir.join(format!(".{RESOLVED_TOML}.tmp"));
             std::fs::write(&tmp, self.to_toml_string())?;
             std::fs::rename(&tmp, &path)
         };
