@@ -117,12 +117,12 @@ fn eigh(gram: &Tensor) -> (Tensor, Tensor) {
         match shifted.f_linalg_eigh("L") {
             Ok((values, vectors)) => return ((values - epsilon).to_kind(gram.kind()), vectors.to_kind(gram.kind())),
             Err(e) => {
-                tracing::warn!(epsilon, error = %e.to_string().lines().next().unwrap_or(""), "eigh of the probe's gram did not converge; shifting it");
+                tracing::warn!(epsilon, error = %e.to_string().lines().next().unwrap_or(""), "eigh of the probe's gram did not converge");
                 last = Some(e);
             }
         }
     }
-    panic!("eigh of the probe's {d}×{d} gram failed even shifted by 1e-6 of its diagonal: {}", last.expect("an attempt failed"))
+    panic!("eigh of the probe's {d}×{d} gram failed even shifted by 1e-6 of its mean diagonal: {}", last.expect("an attempt failed"))
 }
 
 impl Design {

@@ -126,3 +126,22 @@ fn regression_weights_shrink_to_zero_under_a_large_alpha() {
     assert_eq!(probe.weight.abs().max().double_value(&[]), 0.0);
     assert!(max_abs_diff(&probe.bias, &y.mean_dim(0, false, Kind::Double)) < 1e-12);
 }
+
+/// The gram of real features is rank-deficient (dead units, fewer rows than dimensions); its
+/// decomposition must still rebuild it, in its own kind, with no eigenvalue meaningfully below 0.
+#[test]
+fn a_rank_deficient_gram_decomposes_into_itself() {
+    tch::manual_seed(4);
+    let (n, d) = (40, 96);
+    let f32 = (Kind::Float, tch::Device::Cpu);
+    // 40 rows in 96 dimensions, half the columns dead, the rest repeating each other in pairs.
+    let base = Tensor::randn([n, d / 4], f32);
+    let x = Tensor::cat(&[&base, &base, &Tensor::zeros([n, d / 2], f32)], 1);
+    let gram = x.tr().matmul(&x) / n as f64;
+    let (values, vectors) = super::eigh(&gram);
+    assert_eq!((values.kind(), vectors.kind()), (Kind::Float, Kind::Float));
+    let rebuilt = vectors.matmul(&values.diag(0)).matmul(&vectors.tr());
+    let scale = gram.abs().max().double_value(&[]);
+    assert!(max_abs_diff(&rebuilt, &gram) < 1e-5 * scale, "Q diag(λ) Qᵀ differs from G by {}", max_abs_diff(&rebuilt, &gram));
+    assert!(values.min().double_value(&[]) > -1e-5 * scale, "{values:?}");
+}

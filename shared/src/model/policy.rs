@@ -30,8 +30,9 @@ impl Policy {
         self.decide(models, prev, cur).0
     }
 
-    /// `act`, and what the decision looked like when the self-model made it (None when the
-    /// action was uniform).
+    /// `act`, and what the decision looked like when the self-model made it: None when the action
+    /// was drawn without it (an RP variant, or before two frames of the scene). Non-finite scores
+    /// still give a decision (acted on uniformly, every candidate in play), which tallies leave out.
     pub fn decide(&self, models: &Models, prev: Option<&Encoding>, cur: &Encoding) -> (Vec<f32>, Option<Decision>) {
         tch::no_grad(|| {
             let (action, decision) = match prev {

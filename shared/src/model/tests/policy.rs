@@ -194,11 +194,17 @@ fn decide_reports_the_self_models_decisions_only() {
         assert!(policy.decide(&models, None, &cur).1.is_none(), "{variant}: no decision before two frames");
         tch::manual_seed(13);
         let (action, decision) = policy.decide(&models, Some(&prev), &cur);
-        tch::manual_seed(13);
-        assert_eq!(action, policy.act(&models, Some(&prev), &cur), "{variant}");
         match (variant.uses_self_model_policy(), decision) {
             (true, Some(d)) => {
-                assert!(d.effective_candidates >= 1.0 && d.effective_candidates <= config.policy.candidates as f64, "{d:?}");
+                // The draws of acting, replayed by hand in their order: K candidates, then one index.
+                tch::manual_seed(13);
+                let k = config.policy.candidates as i64;
+                let candidates = Tensor::rand([k, config.action_dim() as i64], (Kind::Float, Device::Cpu)) * 2.0 - 1.0;
+                let scores = score_candidates(&models, &prev, &cur, &candidates);
+                let chosen = sample_boltzmann(&scores, config.policy.beta);
+                assert_eq!(action, Vec::<f32>::try_from(candidates.get(chosen)).unwrap(), "{variant}: acting draws as before");
+                assert_eq!(d.sigma_chosen, scores.double_value(&[chosen]), "{d:?}");
+                assert!(d.effective_candidates >= 1.0 && d.effective_candidates <= k as f64, "{d:?}");
                 assert!(d.sigma_spread >= 0.0 && d.sigma_mean.is_finite(), "{d:?}");
             }
             (false, None) => {}
