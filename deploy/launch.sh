@@ -4,7 +4,7 @@ set -euo pipefail
 
 usage() {
   cat <<'USAGE'
-Usage: ./launch.sh [--actors N] [--config FILE] [--run-dir DIR] [--updates U] [--resume | --fresh] [--set K=V]...
+Usage: ./launch.sh [--actors N] [--config FILE] [--run-dir DIR] [--updates U] [--resume | --fresh] [--no-watch] [--set K=V]...
        ./launch.sh --actors N --total-actors T --listen [ENDPOINT]          (learner host)
        ./launch.sh --actors N --total-actors T --first-actor K --connect ENDPOINT   (actor host)
 
@@ -30,6 +30,8 @@ Options:
   --fresh          start over in a run directory that already holds a run: move it aside to
                    <run-dir>.replaced-<UTC time> (nothing is deleted). A directory that holds a
                    run (metrics rows or checkpoints) is refused without --resume or --fresh
+  --no-watch       start no live page (by default the run is shown at http://127.0.0.1:8787;
+                   [watch] in the config; another address needs a token in PLAYROOM_WATCH_TOKEN)
   --set K=V        override one config value, e.g. --set model.variant=ID-RP (repeatable)
   -h, --help       this text
 
@@ -40,7 +42,9 @@ While it runs, one status line shows updates, env steps/s, play-state frequency 
 An actor that dies is restarted, unless it died 5 times in a row within 30 s of starting (then it
 is named with its log; if every actor is, the run stops). Ctrl-C or SIGTERM stops every process and
 removes their shared-memory segments; if the launcher is killed outright, its processes stop too.
-Logs: <run-dir>/logs/{learner,actor-K}.log.
+The live page shows every actor's camera and a plan of its room, the self-model's maps of a chosen
+actor, the curves and the processes; it is read-only, and killing it does not disturb training.
+Logs: <run-dir>/logs/{learner,actor-K,watch}.log.
 USAGE
 }
 
@@ -53,6 +57,7 @@ RUN_DIR=""
 UPDATES=""
 RESUME=()
 FRESH=()
+NO_WATCH=()
 SETS=()
 TOTAL=""
 FIRST=""
@@ -66,6 +71,7 @@ while [ $# -gt 0 ]; do
     --updates) UPDATES="${2:?--updates needs a number}"; shift 2 ;;
     --resume) RESUME=(--resume); shift ;;
     --fresh) FRESH=(--fresh); shift ;;
+    --no-watch) NO_WATCH=(--no-watch); shift ;;
     --total-actors) TOTAL="${2:?--total-actors needs a number}"; shift 2 ;;
     --first-actor) FIRST="${2:?--first-actor needs a number}"; shift 2 ;;
     --listen)
@@ -118,4 +124,4 @@ elif [ -n "$ACTORS" ]; then
 fi
 [ -n "$FIRST" ] && HOST+=(--first-actor "$FIRST")
 [ -n "$UPDATES" ] && SETS+=(--set "training.max_updates=$UPDATES")
-exec "$BIN/learner" launch --config "$CONFIG" ${RUN_DIR:+--run-dir "$RUN_DIR"} "${RESUME[@]}" "${FRESH[@]}" "${HOST[@]}" "${LISTEN[@]}" "${CONNECT[@]}" "${SETS[@]}"
+exec "$BIN/learner" launch --config "$CONFIG" ${RUN_DIR:+--run-dir "$RUN_DIR"} "${RESUME[@]}" "${FRESH[@]}" "${NO_WATCH[@]}" "${HOST[@]}" "${LISTEN[@]}" "${CONNECT[@]}" "${SETS[@]}"

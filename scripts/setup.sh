@@ -4,7 +4,8 @@
 #   2. a project-local Python venv (.venv) with torch==2.15.0, the libtorch that tch 0.27 links;
 #   3. a release build of the workspace, whose binaries find libtorch through an rpath.
 # Safe to rerun; prints nothing but a line per step when there is nothing to do.
-# Options: --no-build (steps 1-2 only), --quiet (no step lines).
+# Options: --no-build (steps 1-2 only), --quiet (no step lines), --browser (also headless Chromium,
+# which only the tests need: they open the live page in a real browser; scripts/test.sh passes it).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -12,11 +13,13 @@ cd "$ROOT"
 
 BUILD=1
 QUIET=0
+BROWSER=0
 for arg in "$@"; do
   case "$arg" in
     --no-build) BUILD=0 ;;
     --quiet) QUIET=1 ;;
-    -h|--help) sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --browser) BROWSER=1 ;;
+    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "setup.sh: unknown option '$arg' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -33,6 +36,7 @@ STAMP="$VENV/.playroom-python-ok"
 # --- 1. Debian packages ---------------------------------------------------------------------------
 # fonts-dejavu-core: the TrueType font `learner plot` draws its text with (plotters ab_glyph, no fontconfig).
 DEB_PACKAGES=(mesa-vulkan-drivers libvulkan1 fonts-dejavu-core)
+if [ "$BROWSER" = 1 ]; then DEB_PACKAGES+=(chromium); fi
 missing=()
 for p in "${DEB_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

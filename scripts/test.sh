@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Run the whole test suite: set up what is missing (scripts/setup.sh), then test every crate of the
-# workspace in release mode (the same build the binaries use, so nothing is compiled twice).
+# workspace in release mode (the same build the binaries use, so nothing is compiled twice). Set-up
+# here includes headless Chromium, in which a test opens the live page.
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-shared config`.
 # The last line sums every test binary's result ("N passed, M failed"), since cargo's own last
 # line belongs to the (empty) doc tests.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
-scripts/setup.sh
+scripts/setup.sh --browser
 source scripts/env.sh
 echo "==> cargo test --release --workspace $*"
 log="$(mktemp)"

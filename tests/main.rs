@@ -10,3 +10,4 @@ mod network;
 mod processes;
 mod transport;
 mod util;
+mod watch;

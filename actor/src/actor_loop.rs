@@ -34,9 +34,11 @@ const STAGE_LOG_EVERY: u64 = 1000;
 const SLICE_RNG: u64 = 0x5eed_511c;
 
 mod decisions;
+mod preview;
 mod seeds;
 mod window;
 use decisions::{Decisions, StateKind};
+use preview::Previews;
 use window::Window;
 
 /// Counters an actor reports with every slice (cumulative since it started).
@@ -125,6 +127,7 @@ pub struct ActorLoop {
     credit_waited_logged: f64,
     /// The policy's decisions since the last stage log, by kind of state.
     decisions: Decisions,
+    previews: Previews,
 }
 
 impl ActorLoop {
@@ -141,9 +144,11 @@ impl ActorLoop {
         let transport = Transport::open(&config, &node).context("opening iceoryx2 services")?;
         let fixed_shape = config.playroom.fixed_shape_per_actor.then_some(id as usize % 16);
         let playroom = Playroom::new(&config.playroom, seed, fixed_shape).context("building the playroom")?;
+        let previews = Previews::new(&transport, &config, id, incarnation);
         Ok(ActorLoop {
             id,
             incarnation,
+            previews,
             publisher: transport.history_publisher()?,
             notifier: transport.history_notifier()?,
             weights: transport.weights_subscriber()?,
@@ -256,6 +261,9 @@ impl ActorLoop {
         }
         lap(&mut self.timer, |s| &mut s.render);
         self.history.set_action(&action, &physics.masked_action);
+        if self.previews.due(self.step) {
+            self.preview(&action, decision.map(|d| d.sigma_chosen));
+        }
         self.step += 1;
         self.window.acted(action, physics.masked_action, physics.scene_over);
         lap(&mut self.timer, |s| &mut s.history_publish);
@@ -292,6 +300,13 @@ impl ActorLoop {
     /// This process's incarnation (the learner's credits name it).
     pub fn incarnation(&self) -> u64 {
         self.incarnation
+    }
+
+    /// Show the live page the state just acted in (o_{t−1}, o_t) and the action taken.
+    fn preview(&mut self, action: &[f32], sigma: Option<f64>) {
+        let Some((_, scene_id, truth, previous, frame)) = self.history.newest() else { return };
+        let version = self.weights_state.policy_version.unwrap_or(0);
+        self.previews.publish(self.step, scene_id, version, sigma, shared::transport::PreviewView { truth, action, previous, frame });
     }
 
     /// Encode the current frame into the window; return its ground truth.

@@ -76,6 +76,14 @@ impl History {
         last.masked_action = Some(masked_action.to_vec());
     }
 
+    /// The newest observation o_t as (step, scene id, ground truth, frame), with the frame of
+    /// o_{t−1} when it is of the same scene — what the live page shows of the state acted in.
+    pub fn newest(&self) -> Option<(u64, u64, &GroundTruth, Option<&[u8]>, &[u8])> {
+        let last = self.entries.back()?;
+        let previous = self.entries.len().checked_sub(2).map(|i| &self.entries[i]).filter(|e| e.scene_id == last.scene_id);
+        Some((last.step, last.scene_id, &last.truth, previous.map(|e| e.frame.as_slice()), &last.frame))
+    }
+
     /// Ring positions i (entry index) that can serve as anchor t.
     pub fn valid_anchors(&self) -> Vec<usize> {
         let t_max = self.horizon;

@@ -5,6 +5,7 @@
 //! run. Children also die with a launcher that is killed outright (see `process`).
 
 mod process;
+pub mod processes;
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -47,6 +48,9 @@ pub struct LaunchArgs {
     /// endpoint (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Vec<String>,
+    /// Start no live page for this run (the same as `--set watch.enabled=false`).
+    #[arg(long)]
+    pub no_watch: bool,
 }
 
 impl LaunchArgs {
@@ -62,7 +66,12 @@ impl LaunchArgs {
 }
 
 pub fn launch(args: &LaunchArgs) -> Result<()> {
-    let config = args.config.load()?;
+    let mut config = args.config.load()?;
+    // The page runs beside the learner; an actor host shows nothing of its own.
+    config.watch.enabled &= !args.no_watch && args.connect.is_empty();
+    if config.watch.enabled {
+        crate::watch::access_token(&config.watch)?;
+    }
     // `--listen E` / `--connect E` replace the config's endpoints for the bridge: hold them to the
     // config's network rules (a listener off loopback needs TLS or user/password) before anything
     // is written or started, with the exit code of a bad config.
@@ -127,6 +136,9 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     let learner_exe = std::env::current_exe()?;
     let actor_exe = sibling("actor")?;
     let bridge_exe = if plan.bridge.is_some() { Some(sibling("bridge")?) } else { None };
+    let url_file = run_dir.join(crate::watch::URL_FILE);
+    let _ = std::fs::remove_file(&url_file); // an earlier run's page; this one writes its own
+    let mut printed_url = String::new();
     let cfg = resolved.display().to_string();
     let proc = |name: String, args: Vec<String>| Proc::new(name.clone(), args, logs.join(format!("{name}.log")));
     let mut learner = plan.learner.then(|| {
@@ -143,6 +155,9 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
         }
         proc("bridge".into(), args)
     });
+    let mut watch = config.watch.enabled.then(|| {
+        proc("watch".into(), vec!["watch".into(), "--config".into(), cfg.clone(), "--run-dir".into(), run_dir.display().to_string()])
+    });
     let mut actors: Vec<Proc> = plan
         .actor_ids
         .iter()
@@ -156,6 +171,9 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     }
     for a in &mut actors {
         a.spawn(&actor_exe)?;
+    }
+    if let Some(w) = &mut watch {
+        w.spawn(&learner_exe)?;
     }
     let host = match (&learner, &plan.bridge) {
         (Some(_), Some((_, e))) => format!("and a learner, a bridge listening on {}", e.join(", ")),
@@ -219,6 +237,30 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
                 }
             }
         }
+        // The page is for people: one that keeps dying (say its port is taken) is given up on with
+        // its log named, and training goes on as if it had never started.
+        if let Some(w) = watch.as_mut().filter(|w| !w.given_up)
+            && let Some(status) = w.exited()
+        {
+            let _ = std::fs::remove_file(&url_file); // killed, it could not remove its own
+            if w.keeps_dying() {
+                w.given_up = true;
+                eprintln!("\nplayroom: gave up on the live page: it died {GIVE_UP_AFTER} times in a row ({status}); see {}", w.log.display());
+            } else {
+                tracing::warn!(%status, restarts = w.restarts + 1, "the live page died; restarting it");
+                if let Err(e) = w.restart(&learner_exe).await {
+                    break 'run Err(e);
+                }
+            }
+        }
+        if let Some(url) = std::fs::read_to_string(&url_file).ok().map(|u| u.trim().to_string()).filter(|u| *u != printed_url) {
+            eprintln!("\nplayroom: watch the run at {url}");
+            printed_url = url;
+        }
+        if watch.is_some() {
+            let all = learner.iter().chain(&bridge).chain(&actors).chain(&watch);
+            let _ = processes::write(run_dir, &all.map(Proc::status).collect::<Vec<_>>());
+        }
         if !actors.is_empty() && actors.iter().all(|a| a.given_up) {
             break Err(anyhow::anyhow!(
                 "every actor of this host kept dying right after it started (see the lines above and the \
@@ -244,6 +286,10 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
         }
     };
     eprintln!();
+    if let Some(w) = &mut watch {
+        w.signal(libc::SIGTERM);
+        stop_within(std::slice::from_mut(w), Duration::from_secs(5)).await;
+    }
     shutdown(learner.as_mut(), bridge.as_mut(), &mut actors).await;
     clean_shared_memory(config);
     eprintln!("playroom: stopped; run dir {}", run_dir.display());
@@ -265,7 +311,7 @@ async fn restart(p: &mut Proc, exe: &Path, status: std::process::ExitStatus) -> 
 
 fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> String {
     let status: Option<serde_json::Value> =
-        std::fs::read(run_dir.join("status.json")).ok().and_then(|b| serde_json::from_slice(&b).ok());
+        std::fs::read(run_dir.join(crate::metrics::STATUS_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok());
     let get = |k: &str| status.as_ref().and_then(|s| s.get(k)).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
     format!(
         "updates {:.0} | {:.2} upd/s | {:.0} env steps/s | play {:.1}% | loss_id {:.3} | actors {alive}/{total} alive, {restarts} restarts",

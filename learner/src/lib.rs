@@ -1,6 +1,7 @@
 //! The learner: assembles batches from live actors, runs the libtorch updates, broadcasts weights,
 //! checkpoints and writes metrics (SPEC §3, §5); and `launch`, the supervisor of a whole run.
 
+pub mod atomic;
 pub mod batcher;
 pub mod calibrate;
 pub mod campaign;
@@ -15,6 +16,7 @@ pub mod report;
 pub mod run_dir;
 pub mod tfevents;
 pub mod validation;
+pub mod watch;
 
 use std::path::PathBuf;
 

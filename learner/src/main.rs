@@ -32,6 +32,8 @@ enum Command {
     Export(learner::export::ExportArgs),
     /// Train every run of a plan file to its updates, resuming, evaluate, rebuild the report.
     Campaign(learner::campaign::CampaignArgs),
+    /// Serve the live page of a run: its actors, the self-model's maps, the curves (launch starts it).
+    Watch(learner::watch::WatchArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Validate(args) => learner::validation::validate(&args).map(|_| ()),
         Command::Report(args) => learner::report::report(&args),
         Command::Campaign(args) => learner::campaign::campaign(&args),
+        Command::Watch(args) => learner::watch::watch(&args),
     };
     shared::exit_code(result)
 }

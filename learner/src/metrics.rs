@@ -16,6 +16,8 @@ use shared::wire::SliceError;
 use crate::tfevents::EventWriter;
 
 pub const CSV: &str = "metrics.csv";
+/// The newest row as JSON, for the launcher's status line and the live page.
+pub const STATUS_JSON: &str = "status.json";
 
 /// One row of metrics.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -56,6 +58,11 @@ const HEAD: &[&str] = &[
     "slices_refused", "actors_alive", "idle_share",
 ];
 const TAIL: &[&str] = &["slices_dropped", "updates_skipped"];
+
+/// The columns the live page draws against `update` (`learner watch`).
+pub const PAGE_CURVES: &[&str] = &[
+    "loss_id", "loss_lf", "loss_sm", "play_frequency", "play2_frequency", "updates_per_s", "env_steps_per_s", "policy_lag_mean",
+];
 
 /// Every column of metrics.csv, in order.
 pub fn columns() -> Vec<String> {
@@ -116,7 +123,7 @@ impl Metrics {
             len,
             last_row_at: None,
             tb: EventWriter::create(&run_dir.join("tb"))?,
-            status_path: run_dir.join("status.json"),
+            status_path: run_dir.join(STATUS_JSON),
             rows_since_flush: 0,
         };
         Ok((metrics, last_wall_s))
@@ -178,9 +185,7 @@ impl Metrics {
 
     /// Replace status.json atomically with the given row (the launcher's live status).
     pub fn status(&self, r: &Row) -> std::io::Result<()> {
-        let tmp = self.status_path.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_vec(r).expect("row serialises"))?;
-        std::fs::rename(&tmp, &self.status_path)
+        crate::atomic::write(&self.status_path, &serde_json::to_vec(r).expect("row serialises"))
     }
 }
 

@@ -44,7 +44,8 @@ impl Start {
 /// devices (the machine, not the model), `evaluation.dataset_dir` (where this machine keeps the
 /// validation sets) and `evaluation.record_losses` (whether per-slice losses are logged for
 /// `learner calibrate`), and `transport.service_prefix` (the names of this machine's iceoryx2
-/// services, e.g. two runs side by side). Every other difference is refused with the list of keys.
+/// services, e.g. two runs side by side), and the `[watch]` section (the live page). Every other
+/// difference is refused with the list of keys.
 pub const MAY_CHANGE_ON_RESUME: &[&str] = &[
     "training.max_updates",
     "training.threads",
@@ -58,6 +59,13 @@ pub const MAY_CHANGE_ON_RESUME: &[&str] = &[
     "policy.nice",
     "policy.slice_ms",
     "training.slice_ms",
+    // The live page: what a run shows, not what it trains.
+    "watch.enabled",
+    "watch.address",
+    "watch.port",
+    "watch.preview_every",
+    "watch.map_grid",
+    "watch.trail",
 ];
 
 /// One config value that differs between a run's config.toml and the config given now.

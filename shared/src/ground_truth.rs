@@ -7,6 +7,26 @@ use serde::{Deserialize, Serialize};
 /// Object slots a playroom can hold (SPEC §2: N = 1 or 2).
 pub const MAX_OBJECTS: usize = 2;
 
+/// The 16 shapes' names, indexed by `ObjectTruth::shape_id` (meshes: `actor::playroom::shapes`).
+pub const SHAPE_NAMES: [&str; 16] = [
+    "sphere",
+    "ellipsoid",
+    "mentos",
+    "capsule",
+    "cube",
+    "cuboid",
+    "rectangular stick",
+    "pyramid",
+    "cone",
+    "flat cone",
+    "asymmetric cone",
+    "spear",
+    "cylinder",
+    "disk",
+    "round stick",
+    "arrow",
+];
+
 /// What is true of one object at one step.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, Serialize, Deserialize)]
 #[repr(C)]

@@ -13,7 +13,7 @@ pub mod termination;
 pub mod weights;
 
 pub use config::{Config, ConfigArgs, ConfigError, Variant};
-pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS};
+pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS, SHAPE_NAMES};
 
 /// A command refused because of how it was called, beyond its config's values — e.g. a run
 /// directory that already holds a run. Like a bad flag, it is the caller's to fix: exit code 2.

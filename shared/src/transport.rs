@@ -10,6 +10,8 @@
 //!   actor that (re)starts gets the current weights at once.
 //! - `progress` (pub-sub `[u64]` + [`ProgressHeader`], history 1): learner → actors, consumed
 //!   contributions per actor (backpressure credits); plus an event service to wake waiting actors.
+//! - `preview` (pub-sub `[u8]` + [`PreviewHeader`]): actors → the live page (`learner watch`), the
+//!   newest few per actor; overflow replaces the oldest, so a slow or dead page never holds an actor.
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -20,7 +22,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeSpecifier, AttributeVerifier};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::wire::{HistorySlice, ProgressHeader, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
+use crate::wire::{HistorySlice, Preview, PreviewHeader, PreviewLayout, ProgressHeader, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 use crate::Config;
 
 pub type Svc = ipc::Service;
@@ -30,6 +32,18 @@ pub type WeightsPublisher = Publisher<Svc, [u8], WeightsHeader>;
 pub type WeightsSubscriber = Subscriber<Svc, [u8], WeightsHeader>;
 pub type ProgressPublisher = Publisher<Svc, [u64], ProgressHeader>;
 pub type ProgressSubscriber = Subscriber<Svc, [u64], ProgressHeader>;
+pub type PreviewPublisher = Publisher<Svc, [u8], PreviewHeader>;
+pub type PreviewSubscriber = Subscriber<Svc, [u8], PreviewHeader>;
+
+/// What a preview shows, borrowed from the actor: the ground truth of o_t, a_t, o_{t−1} if the
+/// scene has one, and o_t.
+#[derive(Debug, Clone, Copy)]
+pub struct PreviewView<'a> {
+    pub truth: &'a crate::GroundTruth,
+    pub action: &'a [f32],
+    pub previous: Option<&'a [u8]>,
+    pub frame: &'a [u8],
+}
 
 /// Event ids on the `history` and `progress` event services.
 pub const EVENT_DATA: usize = 1;
@@ -62,6 +76,7 @@ pub struct Sizes {
     pub history_buffer: usize,
     pub slice_payload: usize,
     pub progress_len: usize,
+    pub preview_payload: usize,
 }
 
 impl Sizes {
@@ -73,6 +88,7 @@ impl Sizes {
             history_buffer: config.transport.max_in_flight * config.slices_per_actor() + 1,
             slice_payload: SliceLayout::new(config).payload_len(),
             progress_len: 2 * max_actors,
+            preview_payload: PreviewLayout::new(config).payload_len(),
         }
     }
 }
@@ -87,6 +103,7 @@ pub struct Transport {
     weights: publish_subscribe::PortFactory<Svc, [u8], WeightsHeader>,
     progress: publish_subscribe::PortFactory<Svc, [u64], ProgressHeader>,
     progress_events: event::PortFactory<Svc>,
+    preview: publish_subscribe::PortFactory<Svc, [u8], PreviewHeader>,
 }
 
 impl std::fmt::Debug for Transport {
@@ -271,7 +288,21 @@ impl Transport {
             .open_or_create_with_attributes(&verify)
             .map_err(|e| svc_err("progress", &e))?;
         let progress_events = Self::events(&node, &prefix, "progress", &sizes)?;
-        Ok(Transport { node, sizes, prefix, history, history_events, weights, progress, progress_events })
+        let preview = node
+            .service_builder(&service_name(&prefix, "preview")?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<PreviewHeader>()
+            .payload_alignment(Alignment::new(8).expect("power of two"))
+            .max_publishers(sizes.max_actors + SPARE_PORTS)
+            .max_subscribers(SPARE_PORTS)
+            .max_nodes(sizes.max_nodes)
+            .subscriber_max_buffer_size(2)
+            .subscriber_max_borrowed_samples(1)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create_with_attributes(&verify)
+            .map_err(|e| svc_err("preview", &e))?;
+        Ok(Transport { node, sizes, prefix, history, history_events, weights, progress, progress_events, preview })
     }
 
     fn events(node: &Node<Svc>, prefix: &str, name: &str, sizes: &Sizes) -> Result<event::PortFactory<Svc>, TransportError> {
@@ -364,6 +395,22 @@ impl Transport {
         self.listener_on(&self.progress_events, "progress")
     }
 
+    /// An actor's preview publisher for the live page: one loan at a time, and a full page queue
+    /// loses its oldest preview instead of making the actor wait.
+    pub fn preview_publisher(&self) -> Result<PreviewPublisher, TransportError> {
+        self.preview
+            .publisher_builder()
+            .initial_max_slice_len(self.sizes.preview_payload)
+            .allocation_strategy(AllocationStrategy::Static)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| self.port_err("preview", &e))
+    }
+
+    pub fn preview_subscriber(&self) -> Result<PreviewSubscriber, TransportError> {
+        self.preview.subscriber_builder().create().map_err(|e| self.port_err("preview", &e))
+    }
+
     /// Publishers currently registered on `history` (alive actors, after dead-node cleanup).
     pub fn history_publishers(&self) -> usize {
         self.history.dynamic_config().number_of_publishers()
@@ -405,6 +452,17 @@ impl Transport {
         let mut sample = publisher.loan_slice_uninit(layout.payload_len()).map_err(|e| err(&e))?;
         *sample.user_header_mut() = slice.header;
         slice.write_payload(layout, sample.payload_mut());
+        // SAFETY: write_payload initialised every byte of the payload (it asserts the length).
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(|e| err(&e))
+    }
+
+    /// Write one preview straight into a loaned sample and send it (an actor's path to the page).
+    pub fn publish_preview(publisher: &PreviewPublisher, layout: &PreviewLayout, header: PreviewHeader, view: PreviewView<'_>) -> Result<usize, TransportError> {
+        let err = |e: &dyn std::fmt::Debug| TransportError::Port { service: "preview".into(), message: format!("{e:?}") };
+        let mut sample = publisher.loan_slice_uninit(layout.payload_len()).map_err(|e| err(&e))?;
+        *sample.user_header_mut() = header;
+        Preview::write_payload(layout, view.truth, view.action, view.previous, view.frame, sample.payload_mut());
         // SAFETY: write_payload initialised every byte of the payload (it asserts the length).
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| err(&e))

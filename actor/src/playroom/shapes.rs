@@ -4,25 +4,8 @@
 
 use rapier3d::glamx::Vec3;
 
-/// Shape names, indexed by shape id.
-pub const SHAPE_NAMES: [&str; 16] = [
-    "sphere",
-    "ellipsoid",
-    "mentos",
-    "capsule",
-    "cube",
-    "cuboid",
-    "rectangular stick",
-    "pyramid",
-    "cone",
-    "flat cone",
-    "asymmetric cone",
-    "spear",
-    "cylinder",
-    "disk",
-    "round stick",
-    "arrow",
-];
+/// Shape names, indexed by shape id (owned by the ground truth, whose `shape_id` they name).
+pub use shared::ground_truth::SHAPE_NAMES;
 
 /// Number of shapes.
 pub const N_SHAPES: usize = SHAPE_NAMES.len();

@@ -11,11 +11,11 @@ use std::path::PathBuf;
 use anyhow::Context;
 use image::{Rgb, RgbImage};
 use serde::Serialize;
-use shared::model::{score_candidates, Encoding, Models, Policy};
+use shared::model::maps::SelfPredMaps;
+use shared::model::{Encoding, Models, Policy};
 use shared::ConfigArgs;
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
-use crate::playroom::action::EGO;
 use crate::playroom::Playroom;
 
 /// Options of `actor selfpred`.
@@ -63,21 +63,6 @@ struct StepMaps {
     push_mean: f32,
 }
 
-/// Candidates [g²,A] over a g×g grid of (row, column) values in [−1, 1] placed at action entries
-/// (`row_entry`, `col_entry`); rows run from +1 (top) to −1.
-fn grid_candidates(g: usize, action_dim: usize, row_entry: usize, col_entry: usize) -> Tensor {
-    let value = |i: usize| if g == 1 { 0.0 } else { -1.0 + 2.0 * i as f32 / (g - 1) as f32 };
-    let mut rows = vec![0f32; g * g * action_dim];
-    for r in 0..g {
-        for c in 0..g {
-            let a = &mut rows[(r * g + c) * action_dim..][..action_dim];
-            a[row_entry] = -value(r);
-            a[col_entry] = value(c);
-        }
-    }
-    Tensor::from_slice(&rows).view([(g * g) as i64, action_dim as i64])
-}
-
 /// A perceptual black → purple → orange → yellow ramp for t in [0, 1].
 fn colour(t: f32) -> Rgb<u8> {
     const STOPS: [[f32; 3]; 4] = [[0.0, 0.0, 0.02], [0.45, 0.1, 0.5], [0.95, 0.45, 0.1], [1.0, 1.0, 0.6]];
@@ -113,10 +98,7 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
     let mut playroom = Playroom::new(p, args.seed, None).context("building the playroom")?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
 
-    let a = playroom.action_dim();
     let g = args.grid;
-    let ego_grid = grid_candidates(g, a, 0, 1); // rows: forward speed, columns: yaw rate
-    let push_grid = grid_candidates(g, a, EGO + 2, EGO); // rows: force z, columns: force x
     let (h, w) = (p.image_height, p.image_width);
     let encode = |playroom: &Playroom| models.encode(&Tensor::from_slice(playroom.frame()).view([1, h as i64, w as i64, 3]));
     let mut prev: Option<Encoding> = None;
@@ -124,11 +106,9 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
     let mut shots = Vec::with_capacity(args.steps);
     for _ in 0..args.steps {
         if let Some(prev) = &prev {
-            let scores = |grid: &Tensor| -> Vec<f32> {
-                Vec::try_from(score_candidates(&models, prev, &cur, grid).to_kind(Kind::Float)).expect("f32 scores")
-            };
+            let maps = SelfPredMaps::compute(&models, prev, &cur, g);
             let play_state = playroom.ground_truth().is_play_state();
-            shots.push(Shot { frame: playroom.frame().to_vec(), play_state, ego: scores(&ego_grid), push: scores(&push_grid) });
+            shots.push(Shot { frame: playroom.frame().to_vec(), play_state, ego: maps.ego, push: maps.push });
         }
         let action = policy.act(&models, prev.as_ref(), &cur);
         let result = playroom.step(&action);
@@ -174,20 +154,6 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn grids_span_the_action_square_with_forward_up_and_the_rest_zero() {
-        let g = grid_candidates(3, 8, 0, 1);
-        assert_eq!(g.size(), [9, 8]);
-        let row = |i: i64| Vec::<f32>::try_from(g.get(i)).unwrap();
-        assert_eq!(row(0)[..2], [1.0, -1.0]); // top left: full forward, full left turn
-        assert_eq!(row(4)[..2], [0.0, 0.0]);
-        assert_eq!(row(8)[..2], [-1.0, 1.0]);
-        assert!((0..9).all(|i| row(i)[2..].iter().all(|&v| v == 0.0)));
-        let push = grid_candidates(3, 8, EGO + 2, EGO);
-        let r = Vec::<f32>::try_from(push.get(2)).unwrap();
-        assert_eq!((r[0], r[1], r[2], r[4]), (0.0, 0.0, 1.0, 1.0));
-    }
 
     #[test]
     fn a_rollout_writes_one_map_per_step_with_two_frames_and_refuses_foreign_weights() {

@@ -89,6 +89,11 @@ impl Proc {
         self.quick_deaths >= GIVE_UP_AFTER
     }
 
+    /// How it fares, for the live page.
+    pub fn status(&self) -> super::processes::ProcessStatus {
+        super::processes::ProcessStatus { name: self.name.clone(), alive: self.child.is_some(), restarts: self.restarts, given_up: self.given_up }
+    }
+
     /// Start it again after a death; a process that died right after starting waits a second first.
     pub async fn restart(&mut self, exe: &Path) -> Result<()> {
         self.restarts += 1;

@@ -8,12 +8,14 @@
 mod overrides;
 mod sections;
 mod validate;
+mod watch;
 
 use std::path::{Path, PathBuf};
 
 pub use overrides::apply_override;
 pub use sections::*;
 pub use validate::validate;
+pub use watch::{WatchConfig, WATCH_TOKEN_ENV};
 
 use serde::{Deserialize, Serialize};
 
@@ -33,6 +35,7 @@ pub struct Config {
     pub transport: TransportConfig,
     pub evaluation: EvaluationConfig,
     pub network: NetworkConfig,
+    pub watch: WatchConfig,
 }
 
 /// What can go wrong while loading a config. Every variant names the file, key or field involved.

@@ -40,7 +40,8 @@ pub fn validate(c: &Config) -> Check {
     training(c)?;
     transport(c)?;
     evaluation(c)?;
-    network(c)
+    network(c)?;
+    watch(c)
 }
 
 fn playroom(c: &Config) -> Check {
@@ -228,6 +229,16 @@ fn network(c: &Config) -> Check {
         "network.auth_password is set, so a user is needed too".into()
     })?;
     at_least(n.refresh_ms, 10, "network.refresh_ms")
+}
+
+fn watch(c: &Config) -> Check {
+    let w = &c.watch;
+    rule(w.address.eq_ignore_ascii_case("localhost") || w.address.parse::<std::net::IpAddr>().is_ok(), "watch.address", || {
+        format!("must be an IP address or `localhost`, got `{}`", w.address)
+    })?;
+    at_least(w.preview_every, 1, "watch.preview_every")?;
+    rule((2..=101).contains(&w.map_grid), "watch.map_grid", || format!("must be 2 to 101 cells, got {}", w.map_grid))?;
+    at_least(w.trail as u64, 1, "watch.trail")
 }
 
 /// Whether a zenoh endpoint (`tcp/HOST:PORT` or `tls/HOST:PORT`, possibly followed by `?metadata`

@@ -5,6 +5,7 @@
 //! safetensors export (`weights.rs`) opens in PyTorch as it is.
 
 mod encoder;
+pub mod maps;
 mod models;
 mod optim;
 mod policy;

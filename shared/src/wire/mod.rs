@@ -13,7 +13,9 @@ use iceoryx2::prelude::ZeroCopySend;
 use crate::{Config, GroundTruth};
 
 mod limits;
+mod preview;
 pub use limits::{SliceLimits, ACTION_TOLERANCE, SHAPES};
+pub use preview::{Preview, PreviewHeader, PreviewLayout};
 
 /// Bumped whenever the header or payload layout changes; slices of another version are refused.
 pub const FORMAT_VERSION: u32 = 2;

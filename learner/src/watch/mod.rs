@@ -1,0 +1,102 @@
+//! `learner watch`: the live page of a run (`http://127.0.0.1:8787` by default), a process of its
+//! own that the launcher starts beside the learner and the actors and restarts if it dies. It
+//! subscribes to the actors' previews and the learner's weights and reads the run directory's
+//! files; it sends nothing to training, so killing it changes nothing there.
+//!
+//! - `feed`: the iceoryx2 side (previews onto a board; the self-model's maps on request)
+//! - `server`: the HTTP side (the page, `/api/state`, `/api/maps`, `/api/curves`; the token)
+//! - `curves`: metrics.csv read as it grows
+//! - `page.html`: the page, served from the binary (nothing is fetched from the internet)
+
+mod curves;
+mod feed;
+mod server;
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use anyhow::{Context, Result};
+use shared::config::{WatchConfig, WATCH_TOKEN_ENV};
+use shared::ConfigArgs;
+
+/// The URL the page got (one line), written once it listens: with `watch.port = 0` the only way
+/// to learn the port. The launcher prints it.
+pub const URL_FILE: &str = "watch.url";
+
+/// Options of `learner watch`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WatchArgs {
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// The run directory to show (metrics.csv, status.json, processes.json).
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: PathBuf,
+}
+
+/// The access token from $PLAYROOM_WATCH_TOKEN, if one is set. A page that would listen beyond
+/// this machine without one is refused (exit code 2): it would show the run to anyone.
+pub fn access_token(watch: &WatchConfig) -> Result<Option<String>> {
+    let token = std::env::var(WATCH_TOKEN_ENV).ok().filter(|t| !t.is_empty());
+    if token.is_none() && !watch.loopback() {
+        return Err(shared::UsageError(format!(
+            "watch.address = {} is not loopback: the page would show the run to anyone who reaches it; \
+             set an access token in ${WATCH_TOKEN_ENV} (the page asks for it), listen on 127.0.0.1 and \
+             use an SSH tunnel, or pass --no-watch",
+            watch.address
+        ))
+        .into());
+    }
+    Ok(token)
+}
+
+/// Entry point of `learner watch`.
+pub fn watch(args: &WatchArgs) -> Result<()> {
+    let config = args.config.load()?;
+    let token = access_token(&config.watch)?;
+    shared::model::init_torch(1);
+    // Like an actor: the page never competes with the learner for a core.
+    if let Err(e) = shared::sched::lower_priority(config.policy.nice) {
+        tracing::warn!("could not lower the page's priority: {e}");
+    }
+    let board = Arc::new(Mutex::new(feed::Board::default()));
+    let (maps, requests) = std::sync::mpsc::channel();
+    let feed_thread = {
+        let (config, board) = (config.clone(), board.clone());
+        // Without its feed the page would show nothing: end the process, and the launcher restarts it.
+        std::thread::Builder::new().name("feed".into()).spawn(move || {
+            if let Err(e) = feed::run(&config, &board, &requests) {
+                tracing::error!("the page's feed stopped: {e:#}");
+                std::process::exit(1);
+            }
+        })?
+    };
+    let app = Arc::new(server::App {
+        token,
+        board,
+        maps: Mutex::new(maps),
+        curves: Mutex::new(curves::Curves::new(&args.run_dir)),
+        run_dir: args.run_dir.clone(),
+        config: config.clone(),
+    });
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let served = runtime.block_on(serve(&config.watch, &args.run_dir, app));
+    let _ = std::fs::remove_file(args.run_dir.join(URL_FILE));
+    feed_thread.join().map_err(|_| anyhow::anyhow!("the page's feed thread panicked"))?;
+    served
+}
+
+async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::App>) -> Result<()> {
+    let address = (watch.address.as_str(), watch.port);
+    let listener = tokio::net::TcpListener::bind(address).await.with_context(|| {
+        format!("listening on {}:{} (watch.address, watch.port; another run's page? watch.port = 0 takes any free port)", watch.address, watch.port)
+    })?;
+    let url = watch.url(listener.local_addr()?.port());
+    crate::atomic::write(&run_dir.join(URL_FILE), format!("{url}\n").as_bytes()).context("writing watch.url")?;
+    tracing::info!(%url, token = app.token.is_some(), "the live page is up");
+    let stopped = async {
+        while !shared::termination::requested() {
+            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        }
+    };
+    axum::serve(listener, server::router(app)).with_graceful_shutdown(stopped).await.context("serving the page")
+}
