@@ -411,21 +411,22 @@ impl ActorLoop {
     }
 
     fn read_credits(&mut self) -> Result<()> {
-        let mut newest = None;
+        // Each notice copied out and released before the next is received: the port lends one
+        // sample at a time, and holding the last while receiving another ended an actor with
+        // ExceedsMaxBorrows (campaign run ID-SP-s1, 2026-12-18) when two notices were waiting.
+        // Every notice counts, not only the last received: with two publishers the last to
+        // arrive is not the newest, and within one learner the count only grows.
         while let Some(sample) = self.progress.receive().context("receiving progress")? {
-            newest = Some(sample);
-        }
-        if let Some(sample) = newest {
-            let learner = sample.user_header().learner_incarnation;
+            let (learner, payload) = (sample.user_header().learner_incarnation, sample.payload().to_vec());
+            drop(sample);
             if learner != self.credits.learner {
                 // A new learner: whatever the old one had not consumed died with it.
                 self.credits = Credits { learner, offset: self.stats.contributions, consumed: 0, changed: Some(Instant::now()) };
             }
             let i = 2 * self.id as usize;
-            let payload = sample.payload();
             // More done than we ever sent would free every credit at once: not from our learner.
             let plausible = |done: u64| done <= self.stats.contributions;
-            if payload.len() > i + 1 && payload[i] == self.incarnation && payload[i + 1] != self.credits.consumed && plausible(payload[i + 1]) {
+            if payload.len() > i + 1 && payload[i] == self.incarnation && payload[i + 1] > self.credits.consumed && plausible(payload[i + 1]) {
                 self.credits.consumed = payload[i + 1];
                 self.credits.changed = Some(Instant::now());
             }

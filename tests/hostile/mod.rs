@@ -4,7 +4,9 @@
 //!
 //! - `slices`: absurd values, jumping counters, a second incarnation of a live actor, a flood.
 //! - `weights`: bad blobs on the `weights` service, refused by every actor.
+//! - `progress`: a second publisher of credits, whose notices actors meet two at a time.
 
+mod progress;
 mod slices;
 mod weights;
 
