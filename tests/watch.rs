@@ -58,10 +58,16 @@ fn update_shown(dom: &str) -> Option<u64> {
 
 /// One HTTP/1.1 GET; (status, body).
 fn get(url: &str, path: &str, token: Option<&str>) -> (u16, String) {
+    get_as(url, path, token, None)
+}
+
+/// A GET that names another host than the page's own (`Host:`), as a rebound DNS name would.
+fn get_as(url: &str, path: &str, token: Option<&str>, host: Option<&str>) -> (u16, String) {
     let address = url.trim_start_matches("http://").trim_end_matches('/');
     let mut s = std::net::TcpStream::connect(address).expect("connect to the page");
     let auth = token.map(|t| format!("Authorization: Bearer {t}\r\n")).unwrap_or_default();
-    write!(s, "GET {path} HTTP/1.1\r\nHost: {address}\r\n{auth}Connection: close\r\n\r\n").unwrap();
+    let host = host.unwrap_or(address);
+    write!(s, "GET {path} HTTP/1.1\r\nHost: {host}\r\n{auth}Connection: close\r\n\r\n").unwrap();
     let mut text = String::new();
     s.read_to_string(&mut text).unwrap();
     let status = text.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
@@ -86,9 +92,14 @@ fn the_live_page_shows_every_actor_and_a_chosen_actors_maps_in_a_real_browser_an
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
-    let mut launcher = launch(&run_dir, "pr-watch", &PAGE_ON);
+    let mut c = launch_command(&run_dir, "pr-watch", &PAGE_ON);
+    let mut launcher = c.env_remove("PLAYROOM_WATCH_TOKEN").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
     let url = page_url(&run_dir);
     wait_for(Duration::from_secs(120), "some updates", || metrics(&run_dir).len() >= 5);
+    // Without a token a loopback page answers to its own names only (no DNS rebinding).
+    let port = url.rsplit(':').next().unwrap().trim_end_matches('/');
+    assert_eq!(get_as(&url, "/api/state", None, Some(&format!("rebound.example:{port}"))).0, 421);
+    assert_eq!(get_as(&url, "/api/state", None, Some(&format!("localhost:{port}"))).0, 200);
 
     let first = dom(&format!("{url}#actor=1"), 6000, None);
     let shown = tiles(&first);

@@ -77,6 +77,7 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
         curves: Mutex::new(curves::Curves::new(&args.run_dir)),
         run_dir: args.run_dir.clone(),
         config: config.clone(),
+        hosts: std::sync::OnceLock::new(),
     });
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let served = runtime.block_on(serve(&config.watch, &args.run_dir, app));
@@ -90,7 +91,9 @@ async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::
     let listener = tokio::net::TcpListener::bind(address).await.with_context(|| {
         format!("listening on {}:{} (watch.address, watch.port; another run's page? watch.port = 0 takes any free port)", watch.address, watch.port)
     })?;
-    let url = watch.url(listener.local_addr()?.port());
+    let port = listener.local_addr()?.port();
+    let _ = app.hosts.set(server::own_hosts(&watch.address, port));
+    let url = watch.url(port);
     crate::atomic::write(&run_dir.join(URL_FILE), format!("{url}\n").as_bytes()).context("writing watch.url")?;
     tracing::info!(%url, token = app.token.is_some(), "the live page is up");
     let stopped = async {

@@ -32,6 +32,18 @@ pub struct App {
     pub board: Arc<Mutex<Board>>,
     pub maps: Mutex<Sender<MapRequest>>,
     pub curves: Mutex<Curves>,
+    /// The `Host` values this page answers to without a token (its own address and the loopback
+    /// names, with its port), set once it listens.
+    pub hosts: std::sync::OnceLock<Vec<String>>,
+}
+
+/// The `Host` values a page on `address:port` answers to: a page on loopback must not answer a
+/// page of another site that a browser resolves to 127.0.0.1 (DNS rebinding), which would read the
+/// run without any token.
+pub fn own_hosts(address: &str, port: u16) -> Vec<String> {
+    let mut names = vec!["127.0.0.1".to_string(), "localhost".to_string(), "[::1]".to_string()];
+    names.push(if address.contains(':') { format!("[{address}]") } else { address.to_string() });
+    names.into_iter().map(|n| format!("{n}:{port}")).collect()
 }
 
 pub fn router(app: Arc<App>) -> Router {
@@ -40,7 +52,18 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/maps", get(maps))
         .route("/api/curves", get(curves))
         .route_layer(middleware::from_fn_with_state(app.clone(), authorise));
-    Router::new().route("/", get(page)).merge(api).with_state(app)
+    Router::new().route("/", get(page)).merge(api).layer(middleware::from_fn_with_state(app.clone(), own_host)).with_state(app)
+}
+
+async fn own_host(State(app): State<Arc<App>>, request: Request, next: Next) -> Response {
+    let host = request.headers().get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or_default();
+    let known = app.hosts.get().is_some_and(|hosts| hosts.iter().any(|h| h.eq_ignore_ascii_case(host)));
+    // With a token the token is the check (the page may be reached under any name then).
+    if app.token.is_some() || known {
+        next.run(request).await
+    } else {
+        (StatusCode::MISDIRECTED_REQUEST, "this page answers to its own address only\n").into_response()
+    }
 }
 
 /// Compare without an early exit, so the time taken says nothing about how much of a guess matched.
@@ -160,5 +183,13 @@ mod tests {
             assert!(!authorised(Some("s3cret"), &with(wrong)), "{wrong}");
         }
         assert!(!authorised(Some("s3cret"), &HeaderMap::new()));
+    }
+
+    #[test]
+    fn a_page_answers_to_its_own_names_with_its_port() {
+        let hosts = own_hosts("127.0.0.1", 8787);
+        assert!(hosts.contains(&"localhost:8787".to_string()) && hosts.contains(&"[::1]:8787".to_string()));
+        assert!(!hosts.iter().any(|h| h.starts_with("evil.example")));
+        assert!(own_hosts("::1", 9).contains(&"[::1]:9".to_string()));
     }
 }
