@@ -3,7 +3,8 @@
 #   1. generate the validation and transfer datasets (once per profile and seed);
 #   2. train each variant for M minutes with 16 actors (`learner launch`), keeping every checkpoint;
 #   3. evaluate every checkpoint on the ID validation sets, probe the final encoders on the transfer
-#      sets, draw the figures and the self-prediction maps of a rollout of each trained agent;
+#      sets, draw the figures and the self-prediction maps of a rollout of each trained agent, and
+#      record a video of each (replay.gif) with its Figure 5 view (selfpred/figure5.png);
 #   4. write results/<profile>/report.md and report.json.
 # Runs resume from their checkpoints when rerun, so an interrupted reproduction can carry on.
 #
@@ -96,6 +97,10 @@ for v in $VARIANTS; do
   rm -rf "$OUT/figures/selfpred-$v"
   "$BIN/actor" selfpred --config "$dir/config.toml" --weights "$dir/weights.safetensors" --steps 33 \
     --out "$OUT/figures/selfpred-$v"
+  echo "==> a video of $v and its Figure 5 view (the report links them)"
+  "$BIN/actor" replay --config "$dir/config.toml" --weights "$dir/weights.safetensors" --out "$dir/replay.gif" --label "$v"
+  "$BIN/actor" selfpred --config "$dir/config.toml" --weights "$dir/weights.safetensors" --steps 200 \
+    --figure5-only --out "$dir/selfpred"
 done
 
 echo "==> figures"

@@ -104,11 +104,16 @@ fn a_trained_run_is_evaluated_once_and_keeps_only_its_newest_checkpoint() {
     let report = std::fs::read_to_string(dir.path().join("campaign/report.md")).unwrap();
     assert!(report.contains("A (ID-SP, seed 3)"), "{report}");
     assert!(dir.path().join("campaign/figures/wm_loss.png").exists());
+    // A reader's view of the trained agent, linked from the report.
+    for file in ["replay.gif", "selfpred/figure5.png", "selfpred/example.png"] {
+        assert!(run.join(file).exists(), "{file} of the trained agent:\n{out}");
+        assert!(report.contains(&format!("A/{file}")), "the report links {file}:\n{report}");
+    }
 
     // Nothing is left to do: a second call trains and evaluates nothing.
     let (code, again) = output(&mut campaign_with_eval(&path));
     assert_eq!(code, 0, "{again}");
-    assert!(!again.contains("==> training") && !again.contains("==> evaluating"), "{again}");
+    assert!(!again.contains("==> training") && !again.contains("==> evaluating") && !again.contains("==> a video"), "{again}");
     assert!(again.contains("1 of 1 runs done"), "{again}");
 }
 

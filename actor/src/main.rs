@@ -24,6 +24,8 @@ enum Command {
     Bench(actor::tools::bench::BenchArgs),
     /// Self-prediction maps for a rollout of a trained agent, as PNGs (SPEC §7, paper Figure 5).
     Selfpred(actor::tools::selfpred::SelfPredArgs),
+    /// A video of a trained agent acting in a seeded room: camera beside a plan, as a GIF.
+    Replay(actor::tools::replay::ReplayArgs),
     /// Generate the evaluation datasets (ID validation, transfer) with a random policy (SPEC §7).
     Dataset(actor::dataset::DatasetArgs),
 }
@@ -38,6 +40,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => actor::tools::bench::bench(&args),
         Command::Selfpred(args) => actor::tools::selfpred::selfpred(&args),
         Command::Dataset(args) => actor::dataset::dataset(&args),
+        Command::Replay(args) => actor::tools::replay::replay(&args),
     };
     shared::exit_code(result)
 }

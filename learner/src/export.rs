@@ -10,6 +10,9 @@ use shared::model::Trainer;
 use crate::checkpoint;
 use crate::EvalArgs;
 
+/// The exported weights' name in a run directory.
+pub const WEIGHTS_FILE: &str = "weights.safetensors";
+
 /// Options of `learner export`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ExportArgs {
@@ -34,7 +37,7 @@ pub fn export(args: &ExportArgs) -> Result<PathBuf> {
             .with_context(|| format!("no valid checkpoint in {}/checkpoints", args.run.run_dir.display()))?,
     };
     trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
-    let out = args.out.clone().unwrap_or_else(|| args.run.run_dir.join("weights.safetensors"));
+    let out = args.out.clone().unwrap_or_else(|| args.run.run_dir.join(WEIGHTS_FILE));
     let tmp = out.with_extension("safetensors.tmp");
     std::fs::write(&tmp, trainer.models.weights_to_bytes()).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &out).with_context(|| format!("renaming {} to {}", tmp.display(), out.display()))?;

@@ -173,7 +173,11 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
         a.spawn(&actor_exe)?;
     }
     if let Some(w) = &mut watch {
-        w.spawn(&learner_exe)?;
+        // The page is for people: if it cannot start, training starts all the same.
+        if let Err(e) = w.spawn(&learner_exe) {
+            eprintln!("playroom: the live page did not start: {e:#}");
+            w.given_up = true;
+        }
     }
     let host = match (&learner, &plan.bridge) {
         (Some(_), Some((_, e))) => format!("and a learner, a bridge listening on {}", e.join(", ")),
@@ -190,6 +194,8 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     let tty = std::io::stderr().is_terminal();
+    // On a terminal a run with a target of updates gets a bar with the time left (a campaign's runs).
+    let bar = config.training.max_updates.filter(|_| tty && learner.is_some()).map(|u| shared::progress::Progress::new("training", u, "updates"));
     let mut last_plain = Instant::now();
     let outcome: Result<()> = 'run: loop {
         tokio::select! {
@@ -249,7 +255,8 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
             } else {
                 tracing::warn!(%status, restarts = w.restarts + 1, "the live page died; restarting it");
                 if let Err(e) = w.restart(&learner_exe).await {
-                    break 'run Err(e);
+                    eprintln!("\nplayroom: gave up on the live page: restarting it failed: {e:#}");
+                    w.given_up = true;
                 }
             }
         }
@@ -271,24 +278,31 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
         let alive = actors.iter().filter(|a| a.child.is_some()).count();
         let restarts: u32 = actors.iter().map(|a| a.restarts).sum();
         let line = match &bridge {
-            Some(b) if learner.is_none() => format!(
+            Some(b) if learner.is_none() => StatusLine::text(format!(
                 "actor host: actors {alive}/{} alive, {restarts} restarts | bridge {}, {} restarts",
                 actors.len(), if b.child.is_some() { "up" } else { "down" }, b.restarts
-            ),
+            )),
             _ => status_line(run_dir, alive, actors.len(), restarts),
         };
-        if tty {
-            eprint!("\r\x1b[2K{line}");
+        if let Some(bar) = &bar {
+            bar.set(line.update);
+            bar.note(&line.text);
+        } else if tty {
+            eprint!("\r\x1b[2K{}", line.text);
             let _ = std::io::stderr().flush();
         } else if last_plain.elapsed() >= Duration::from_secs(30) {
-            eprintln!("{line}");
+            eprintln!("{}", line.text);
             last_plain = Instant::now();
         }
     };
+    if let Some(bar) = &bar {
+        bar.finish();
+    }
     eprintln!();
     if let Some(w) = &mut watch {
         w.signal(libc::SIGTERM);
         stop_within(std::slice::from_mut(w), Duration::from_secs(5)).await;
+        let _ = std::fs::remove_file(&url_file); // a page killed after its grace could not
     }
     shutdown(learner.as_mut(), bridge.as_mut(), &mut actors).await;
     clean_shared_memory(config);
@@ -309,14 +323,28 @@ async fn restart(p: &mut Proc, exe: &Path, status: std::process::ExitStatus) -> 
     p.restart(exe).await
 }
 
-fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> String {
+/// The live status: one line of text, and the learner's update it shows.
+struct StatusLine {
+    text: String,
+    update: u64,
+}
+
+impl StatusLine {
+    fn text(text: String) -> StatusLine {
+        StatusLine { text, update: 0 }
+    }
+}
+
+fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> StatusLine {
     let status: Option<serde_json::Value> =
         std::fs::read(run_dir.join(crate::metrics::STATUS_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok());
     let get = |k: &str| status.as_ref().and_then(|s| s.get(k)).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
-    format!(
+    let text = format!(
         "updates {:.0} | {:.2} upd/s | {:.0} env steps/s | play {:.1}% | loss_id {:.3} | actors {alive}/{total} alive, {restarts} restarts",
         get("update"), get("updates_per_s"), get("env_steps_per_s"), 100.0 * get("play_frequency"), get("loss_id")
-    )
+    );
+    let update = get("update");
+    StatusLine { text, update: if update.is_finite() { update as u64 } else { 0 } }
 }
 
 /// SIGTERM to everyone (actors first, so the learner's final checkpoint sees no new slices). Each

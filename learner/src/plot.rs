@@ -4,16 +4,13 @@
 //! a light unsmoothed curve under its moving average; several seeds of one variant are thin lines
 //! (each seed's moving average) around their mean, drawn bold.
 //!
-//! Text is drawn with plotters' `ab_glyph` backend from a TrueType file read at run time (DejaVu Sans
-//! from Debian's fonts-dejavu-core, or `$PLAYROOM_FONT`), so no fontconfig is linked.
+//! Text is drawn with plotters' `ab_glyph` backend from the font of `shared::font`.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 use anyhow::{Context, Result};
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 use shared::Config;
 
 /// Options of `learner plot`.
@@ -30,11 +27,6 @@ pub struct PlotArgs {
     pub smooth: Option<usize>,
 }
 
-const FONT_FILES: [&str; 3] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-];
 const FONT: &str = "sans-serif";
 const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
@@ -45,20 +37,9 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-/// Register the font once per process; plotters keeps a `&'static` to its bytes.
+/// Register the font once per process (plotters keeps a `&'static` to its bytes).
 fn register_font() -> Result<()> {
-    static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
-    REGISTERED
-        .get_or_init(|| {
-            let candidates: Vec<PathBuf> = std::env::var_os("PLAYROOM_FONT").map(PathBuf::from).into_iter().chain(FONT_FILES.iter().map(PathBuf::from)).collect();
-            let path = candidates.iter().find(|p| p.is_file()).ok_or_else(|| {
-                format!("no font file found (tried {candidates:?}); install fonts-dejavu-core or set PLAYROOM_FONT to a .ttf")
-            })?;
-            let bytes: &'static [u8] = Box::leak(std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?.into_boxed_slice());
-            plotters::style::register_font(FONT, FontStyle::Normal, bytes).map_err(|_| format!("{} is not a usable font", path.display()))
-        })
-        .clone()
-        .map_err(anyhow::Error::msg)
+    shared::font::register_with_plotters(FONT).map_err(anyhow::Error::msg)
 }
 
 /// A CSV with a header, as named columns of numbers (an empty or unparsable cell is NaN).

@@ -253,6 +253,40 @@ fn machine() -> String {
     format!("{cpus} CPUs ({model}), {mem_gib:.0} GiB memory, no GPU used")
 }
 
+/// Links to each run's video and Figure 5 view (`learner campaign` makes them), relative to the
+/// report when the run lives under it.
+fn views_section(out: &Path, run_dirs: &[PathBuf]) -> String {
+    let link = |path: PathBuf| path.strip_prefix(out).map_or_else(|_| path.display().to_string(), |p| p.display().to_string());
+    let mut lines = Vec::new();
+    for dir in run_dirs {
+        let name = dir.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        let (gif, fig5) = (dir.join(crate::campaign::REPLAY_GIF), dir.join(crate::campaign::SELFPRED_DIR).join("figure5.png"));
+        let mut parts = Vec::new();
+        if gif.exists() {
+            parts.push(format!("[video]({})", link(gif)));
+        }
+        if fig5.exists() {
+            parts.push(format!("[Figure 5 view]({})", link(fig5)));
+        }
+        let example = dir.join(crate::campaign::SELFPRED_DIR).join("example.png");
+        if example.exists() {
+            parts.push(format!("[one step's maps]({})", link(example)));
+        }
+        if !parts.is_empty() {
+            lines.push(format!("- {name}: {}", parts.join(" · ")));
+        }
+    }
+    if lines.is_empty() {
+        return String::new();
+    }
+    format!(
+        "## The trained agents\n\nEach agent with its final weights in a seeded room: a video (camera beside a plan of the room, the play \
+         state and σ of the action taken in the caption), its ego-motion maps drawn around it along its path (the paper's Figure 5), and \
+         one step's maps with their axes, the colour scale and the action taken ringed.\n\n{}\n\n",
+        lines.join("\n")
+    )
+}
+
 pub fn report(args: &ReportArgs) -> Result<()> {
     let runs: Vec<RunFigures> = args.run_dirs.iter().map(|d| run_figures(d, args.minutes)).collect::<Result<_>>()?;
     std::fs::create_dir_all(&args.out)?;
@@ -294,6 +328,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
             let _ = writeln!(md, "![selfpred {}]({dir}/step_0016.png)\n", r.variant);
         }
     }
+    md.push_str(&views_section(&args.out, &args.run_dirs));
     md.push_str("## How it was made\n\n```sh\n");
     md.push_str(&args.command);
     md.push_str("\n```\n\n");

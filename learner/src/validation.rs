@@ -223,6 +223,7 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
     };
     let mut trainer = shared::model::Trainer::new(&config, shared::model::device(&config.training.device));
     let mut rows = Vec::with_capacity(files.len());
+    let progress = shared::progress::Progress::new("validation", files.len() as u64, "checkpoints");
     for path in files {
         let (counters, state) = checkpoint::load(&path)?;
         trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
@@ -233,7 +234,9 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
             v.hard.accuracy.v_fwd, v.hard.accuracy.v_theta, v.hard.accuracy.force, v.hard.accuracy.torque
         );
         rows.push(v);
+        progress.inc(1);
     }
+    progress.finish();
     Ok(rows)
 }
 

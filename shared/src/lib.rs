@@ -3,11 +3,13 @@
 
 pub mod config;
 pub mod dataset;
+pub mod font;
 pub mod ground_truth;
 pub mod logging;
 pub mod transport;
 pub mod wire;
 pub mod model;
+pub mod progress;
 pub mod sched;
 pub mod termination;
 pub mod weights;

@@ -48,7 +48,7 @@ mod writer;
 mod tests;
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::Context;
 use shared::{Config, ConfigArgs};
@@ -85,11 +85,14 @@ pub fn dataset(args: &DatasetArgs) -> anyhow::Result<()> {
 /// Draw every set and write it under `out`.
 pub fn generate(config: &Config, out: &Path, threads: usize) -> anyhow::Result<()> {
     let threads = threads.clamp(1, N_SHAPES);
+    let owed: usize = (0..N_SHAPES).map(|s| Collector::new(&config.evaluation, s).remaining()).sum();
+    let progress = shared::progress::Progress::new("datasets", owed as u64, "examples");
     let shapes: Vec<Collected> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..threads)
             .map(|w| {
+                let progress = progress.clone();
                 scope.spawn(move || {
-                    (w..N_SHAPES).step_by(threads).map(|s| Ok((s, collect_shape(config, s)?))).collect::<anyhow::Result<Vec<_>>>()
+                    (w..N_SHAPES).step_by(threads).map(|s| Ok((s, collect_shape(config, s, &progress)?))).collect::<anyhow::Result<Vec<_>>>()
                 })
             })
             .collect();
@@ -100,6 +103,7 @@ pub fn generate(config: &Config, out: &Path, threads: usize) -> anyhow::Result<(
         all.sort_by_key(|(s, _)| *s);
         anyhow::Ok(all.into_iter().map(|(_, c)| c).collect())
     })?;
+    progress.finish();
     writer::write_sets(config, out, &shapes).with_context(|| format!("writing datasets to {}", out.display()))
 }
 
@@ -109,7 +113,7 @@ fn shape_seed(seed: u64, shape: usize) -> u64 {
 }
 
 /// Run shape `shape`'s playroom until it has given every set its share.
-fn collect_shape(config: &Config, shape: usize) -> anyhow::Result<Collected> {
+fn collect_shape(config: &Config, shape: usize, progress: &shared::progress::Progress) -> anyhow::Result<Collected> {
     let mut cfg = config.playroom.clone();
     cfg.n_objects = 1;
     let e = &config.evaluation;
@@ -120,8 +124,8 @@ fn collect_shape(config: &Config, shape: usize) -> anyhow::Result<Collected> {
     // A generous bound, so a playroom that cannot reach a set fails instead of running forever.
     let max_steps = 20_000 + 2_000 * owed as u64;
     let (mut steps, mut episode, mut window) = (0u64, 0u64, Window::default());
-    let mut last_report = Instant::now();
     while !collector.done() {
+        let owed_before = collector.remaining();
         let near = collector.wants_near(episode);
         collector.start_episode();
         let first = rollout.start_episode(near);
@@ -138,16 +142,13 @@ fn collect_shape(config: &Config, shape: usize) -> anyhow::Result<Collected> {
             }
         }
         episode += 1;
+        progress.inc((owed_before - collector.remaining()) as u64);
         anyhow::ensure!(
             steps <= max_steps,
             "shape {shape} ({}): {} of {owed} examples still owed after {steps} steps",
             SHAPE_NAMES[shape],
             collector.remaining()
         );
-        if last_report.elapsed() >= Duration::from_secs(10) {
-            tracing::info!(shape, name = SHAPE_NAMES[shape], steps, owed = collector.remaining(), of = owed, "dataset progress");
-            last_report = Instant::now();
-        }
     }
     tracing::info!(shape, name = SHAPE_NAMES[shape], steps, episodes = episode, examples = owed, "dataset: shape done");
     Ok(collector.collected)

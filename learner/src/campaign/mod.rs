@@ -8,7 +8,8 @@
 //!     if it takes C from a twin: `learner calibrate` the twin once, train with its proposed C
 //!     if it continues an earlier run: start from that run's final checkpoint and rows
 //!     while it is short of its updates: `learner launch` it (resuming from its checkpoint)
-//!     once trained: probe the final encoder, export its weights, keep only the newest checkpoint
+//!     once trained: probe the final encoder, export its weights, keep only the newest checkpoint,
+//!         record a video of the agent and its Figure 5 view
 //!     rebuild the campaign's report
 //! ```
 //! Each step is a child process of this binary (`learner launch`, `probe`, …), so the campaign
@@ -26,6 +27,11 @@ use anyhow::{bail, Context, Result};
 
 pub use plan::{CFrom, LoadedPlan, Plan, PlanError, RunPlan};
 pub use progress::RunState;
+
+/// A trained agent's video (`actor replay`) in its run directory; the report links it.
+pub const REPLAY_GIF: &str = "replay.gif";
+/// A trained agent's self-prediction maps (`actor selfpred`): figure5.png and maps.json.
+pub const SELFPRED_DIR: &str = "selfpred";
 
 #[derive(Debug, clap::Args)]
 pub struct CampaignArgs {
@@ -62,6 +68,24 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     // cannot be made afterwards (only the newest checkpoint is kept).
     steps.datasets(&plan.plan.config, &plan.plan.set)?;
     let mut failed: Vec<String> = Vec::new();
+    if !args.skip_eval {
+        // Runs evaluated before videos existed get theirs first (seconds each), so the report links
+        // every trained agent even while the rest of the plan trains.
+        let mut made = false;
+        for run in &plan.plan.runs {
+            let (dir, state) = (plan.run_dir(run), RunState::read(&plan, run));
+            if state.evaluated && !dir.join(REPLAY_GIF).exists() && !steps.should_stop() {
+                println!("==> a video and the Figure 5 view of {}", run.name);
+                match steps.views(&dir, &run.name, state.done) {
+                    Ok(()) => made = true,
+                    Err(e) => failed.push(format!("{}: {e:#}", run.name)),
+                }
+            }
+        }
+        if made {
+            steps.report(&plan)?;
+        }
+    }
     for (run, config) in plan.plan.runs.iter().zip(&plan.configs) {
         let dir = plan.run_dir(run);
         let mut state = RunState::read(&plan, run);
@@ -109,8 +133,14 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
                 continue;
             }
             prune_to_newest(&dir.join("checkpoints"));
-            steps.report(&plan)?;
             progress::mark_evaluated(&dir, state.done).with_context(|| format!("writing {}", dir.join(progress::EVALUATED).display()))?;
+            // After the mark: a failed video is made again by the next call's first pass, without
+            // probing the run again.
+            if let Err(e) = steps.views(&dir, &run.name, state.done) {
+                println!("==> the video of {} failed: {e:#}", run.name);
+                failed.push(format!("{}: {e:#}", run.name));
+            }
+            steps.report(&plan)?;
         }
     }
     if !args.skip_eval {
@@ -259,6 +289,27 @@ impl Steps {
             }
         }
         Ok(())
+    }
+
+    /// What a reader looks at: a video of the agent acting (`actor replay`) and its self-prediction
+    /// maps with the Figure 5 view (`actor selfpred`), both from the exported final weights.
+    fn views(&self, dir: &Path, name: &str, updates: u64) -> Result<()> {
+        let actor = self.exe.with_file_name("actor");
+        let (config, weights) = (dir.join(shared::config::RESOLVED_TOML), dir.join(crate::export::WEIGHTS_FILE));
+        if !weights.exists() {
+            // Exports are not committed; the final checkpoint is.
+            let mut cmd = Command::new(&self.exe);
+            cmd.arg("export").arg("--run-dir").arg(dir);
+            self.wait(spawn(cmd).context("starting `learner export`")?, "export")?;
+        }
+        let mut cmd = Command::new(&actor);
+        cmd.arg("replay").arg("--config").arg(&config).arg("--weights").arg(&weights).arg("--out").arg(dir.join(REPLAY_GIF));
+        cmd.arg("--label").arg(format!("{name}, update {updates}"));
+        self.wait(spawn(cmd).context("starting `actor replay`")?, "actor replay")?;
+        let mut cmd = Command::new(&actor);
+        cmd.arg("selfpred").arg("--config").arg(&config).arg("--weights").arg(&weights).arg("--out").arg(dir.join(SELFPRED_DIR));
+        cmd.args(["--steps", "200", "--figure5-only"]);
+        self.wait(spawn(cmd).context("starting `actor selfpred`")?, "actor selfpred")
     }
 
     /// Draw the curves of every run that has trained (seeds around their means) and write the report.

@@ -109,7 +109,9 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     }
     let size = [config.playroom.image_height as i64, config.playroom.image_width as i64];
     let mut tasks = Vec::new();
+    let progress = shared::progress::Progress::new("probes", Task::ALL.len() as u64, "tasks");
     for task in Task::ALL {
+        progress.note(task.name());
         let dir = Path::new(&e.dataset_dir).join(task.set().dir_name());
         let mut splits = Vec::with_capacity(3);
         for (k, name) in SPLITS.iter().enumerate() {
@@ -128,7 +130,9 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
         let result = selection::evaluate(task, models, &layers, &splits, &e.probe_alphas, e.probe_l1_ratio, Solver::default(), args.screen_keep);
         tracing::info!(task = task.name(), layer = %result.layer, alpha = result.alpha, val = result.val, test = result.test, seconds = result.seconds, "task probed");
         tasks.push(result);
+        progress.inc(1);
     }
+    progress.finish();
 
     let report = ProbeReport {
         run_dir: args.run.run_dir.clone(),
