@@ -101,6 +101,8 @@ fn the_live_page_shows_every_actor_and_a_chosen_actors_maps_in_a_real_browser_an
     assert_eq!(get_as(&url, "/api/state", None, Some(&format!("rebound.example:{port}"))).0, 421);
     assert_eq!(get_as(&url, "/api/state", None, Some(&format!("localhost:{port}"))).0, 200);
 
+    // A tile is chosen through the URL's `#actor=K`, which is all a tile's click handler does
+    // (`--dump-dom` cannot click); the page reacts to it as to a click.
     let first = dom(&format!("{url}#actor=1"), 6000, None);
     let shown = tiles(&first);
     let mut ids: Vec<u32> = shown.iter().map(|t| t.0).collect();
