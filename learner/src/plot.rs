@@ -1,6 +1,7 @@
 //! `learner plot`: the training curves of SPEC §7 as PNGs, several runs per figure — WM training loss,
-//! play-state frequency, for 2-object runs the 2-object frequency and mean agent–object distance, and
-//! the easy/hard validation losses when `validation.csv` exists. Like the paper's figures, each run is
+//! for LF-SP runs the latent-future loss (on a log axis), play-state frequency, for 2-object runs
+//! the 2-object frequency and mean agent–object distance, and the easy/hard validation losses when
+//! `validation.csv` exists. Like the paper's figures, each run is
 //! a light unsmoothed curve under its moving average; several seeds of one variant are thin lines
 //! (each seed's moving average) around their mean, drawn bold.
 //!
@@ -36,6 +37,30 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
 ];
+
+/// The y axis of a figure. L_LF falls by two orders of magnitude over a run (0.08 to 0.0004 on
+/// the cpu profile), so on a linear axis everything after its first few hundred updates is one
+/// flat line at zero; its figure is drawn on log10 of the loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scale {
+    Linear,
+    Log10,
+}
+
+impl Scale {
+    /// The curves as drawn: unchanged, or log10 of each positive value (a zero or negative value
+    /// has no logarithm and is left out; a series left empty is dropped).
+    fn apply(self, curves: Vec<Series>) -> Vec<Series> {
+        match self {
+            Scale::Linear => curves,
+            Scale::Log10 => curves
+                .into_iter()
+                .map(|s| Series { label: s.label, points: s.points.into_iter().filter(|p| p.1 > 0.0).map(|(x, y)| (x, y.log10())).collect() })
+                .filter(|s| !s.points.is_empty())
+                .collect(),
+        }
+    }
+}
 
 /// Register the font once per process (plotters keeps a `&'static` to its bytes).
 fn register_font() -> Result<()> {
@@ -152,7 +177,8 @@ pub fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
 
 /// One PNG: every series light, its moving average bold, a legend of labels.
 /// `window` None: 1/50 of each curve's points, so sparse validation curves are not flattened.
-fn draw(path: &Path, title: &str, y_label: &str, curves: &[Series], window: Option<usize>) -> Result<()> {
+/// With `Scale::Log10` the curves hold log10 values (`Scale::apply`) and the ticks show the loss.
+fn draw(path: &Path, title: &str, y_label: &str, scale: Scale, curves: &[Series], window: Option<usize>) -> Result<()> {
     let (mut x_max, mut y_min, mut y_max) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
     for s in curves {
         for &(x, y) in &s.points {
@@ -174,16 +200,19 @@ fn draw(path: &Path, title: &str, y_label: &str, curves: &[Series], window: Opti
         .y_label_area_size(80)
         .build_cartesian_2d(0.0..x_max, (y_min - pad)..(y_max + pad))
         .map_err(|e| fail(e.to_string()))?;
-    chart
-        .configure_mesh()
-        .x_desc("update")
-        .x_label_formatter(&|x| format!("{x:.0}"))
+    let x_ticks = |x: &f64| format!("{x:.0}");
+    let log_ticks = |y: &f64| format!("{:.0e}", 10f64.powf(*y));
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("update")
+        .x_label_formatter(&x_ticks)
         .y_desc(y_label)
         .label_style((FONT, 18))
         .axis_desc_style((FONT, 20))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| fail(e.to_string()))?;
+        .light_line_style(RGBColor(235, 235, 235));
+    if scale == Scale::Log10 {
+        mesh.y_label_formatter(&log_ticks);
+    }
+    mesh.draw().map_err(|e| fail(e.to_string()))?;
     for (i, g) in groups(curves.iter().map(|c| Series { label: c.label.clone(), points: c.points.clone() }).collect()).iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
         let (bold, label) = if let [only] = g.members.as_slice() {
@@ -233,15 +262,15 @@ pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
     let runs: Vec<Run> = args.run_dirs.iter().map(|d| read_run(d)).collect::<Result<_>>()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
 
-    let mut figures: Vec<(&str, &str, &str, Vec<Series>)> = Vec::new();
+    let mut figures: Vec<(&str, &str, &str, Scale, Vec<Series>)> = Vec::new();
     let metric = |column: &str, two_objects: bool| -> Vec<Series> {
         runs.iter().filter(|r| !two_objects || r.n_objects == 2).filter_map(|r| series(&r.label, &r.metrics, "update", column)).collect()
     };
-    figures.push(("wm_loss", "World-model training loss (L_ID)", "loss", metric("loss_id", false)));
-    figures.push(("lf_loss", "Latent-future training loss (L_LF)", "loss", metric("loss_lf", false)));
-    figures.push(("play_frequency", "Play-state frequency (>= 1 object actionable)", "share of steps", metric("play_frequency", false)));
-    figures.push(("play2_frequency", "2-object frequency (2 objects actionable)", "share of steps", metric("play2_frequency", true)));
-    figures.push(("mean_distance", "Mean agent-object distance", "metres", metric("mean_distance", true)));
+    figures.push(("wm_loss", "World-model training loss (L_ID)", "loss", Scale::Linear, metric("loss_id", false)));
+    figures.push(("lf_loss", "Latent-future training loss (L_LF)", "loss (log scale)", Scale::Log10, metric("loss_lf", false)));
+    figures.push(("play_frequency", "Play-state frequency (>= 1 object actionable)", "share of steps", Scale::Linear, metric("play_frequency", false)));
+    figures.push(("play2_frequency", "2-object frequency (2 objects actionable)", "share of steps", Scale::Linear, metric("play2_frequency", true)));
+    figures.push(("mean_distance", "Mean agent-object distance", "metres", Scale::Linear, metric("mean_distance", true)));
     for set in ["easy", "hard"] {
         let mut curves = Vec::new();
         for r in &runs {
@@ -256,17 +285,18 @@ pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
         } else {
             ("validation_hard", "ID validation loss, hard set")
         };
-        figures.push((name, title, "loss", curves));
+        figures.push((name, title, "loss", Scale::Linear, curves));
     }
 
     let mut written = Vec::new();
-    for (name, title, y_label, curves) in figures {
+    for (name, title, y_label, scale, curves) in figures {
+        let curves = scale.apply(curves);
         if curves.is_empty() {
             tracing::debug!(figure = name, "no data; skipped");
             continue;
         }
         let path = args.out.join(format!("{name}.png"));
-        draw(&path, title, y_label, &curves, args.smooth)?;
+        draw(&path, title, y_label, scale, &curves, args.smooth)?;
         println!("wrote {}", path.display());
         written.push(path);
     }
@@ -340,6 +370,33 @@ mod tests {
         let seeds: Vec<PathBuf> = (0..3).map(|k| run_dir(root.path(), &format!("s{k}"), "ID-SP", 1, 0.4 + 0.05 * k as f64)).collect();
         let written = plot(&PlotArgs { run_dirs: seeds, out: root.path().join("plots"), smooth: None }).unwrap();
         assert!(written.iter().all(|p| is_nonblank_png(p)));
+    }
+
+    #[test]
+    fn a_log_scale_takes_log10_and_leaves_out_what_has_none() {
+        let s = |label: &str, ys: &[f64]| Series { label: label.into(), points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect() };
+        let drawn = Scale::Log10.apply(vec![s("LF-SP", &[0.1, 0.0, 0.001, -1.0]), s("empty", &[0.0])]);
+        assert_eq!(drawn.len(), 1, "a series with no positive value is dropped");
+        let ys: Vec<f64> = drawn[0].points.iter().map(|p| p.1).collect();
+        assert_eq!(drawn[0].points.iter().map(|p| p.0).collect::<Vec<_>>(), [0.0, 2.0]);
+        assert!((ys[0] + 1.0).abs() < 1e-12 && (ys[1] + 3.0).abs() < 1e-12, "{ys:?}");
+        assert_eq!(Scale::Linear.apply(vec![s("ID-SP", &[0.0, -1.0])])[0].points.len(), 2);
+    }
+
+    #[test]
+    fn an_lf_run_gets_a_figure_of_its_own_loss() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = run_dir(root.path(), "lf", "LF-SP", 1, 0.3);
+        // L_LF from 10 down to 1e-4 over the run, as on the cpu profile, with a zero row.
+        let mut csv = String::from("update,wall_s,loss_id,loss_lf,play_frequency\n");
+        for u in 1..=300 {
+            let lf = if u == 150 { 0.0 } else { 10f64.powf(1.0 - 5.0 * u as f64 / 300.0) };
+            csv += &format!("{u},{},0.3,{lf:.6},0.01\n", u as f64 * 0.1);
+        }
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+        let written = plot(&PlotArgs { run_dirs: vec![dir], out: root.path().join("plots"), smooth: None }).unwrap();
+        let lf = written.iter().find(|p| p.ends_with("lf_loss.png")).expect("an lf_loss figure");
+        assert!(is_nonblank_png(lf));
     }
 
     #[test]

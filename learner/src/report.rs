@@ -316,7 +316,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     md.push_str(&attention_section(&runs));
     md.push_str(&matched::section(&runs));
     md.push_str("\n## Figures\n\n");
-    for name in ["wm_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
+    for name in ["wm_loss", "lf_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
         if args.out.join("figures").join(format!("{name}.png")).exists() {
             let _ = writeln!(md, "![{name}](figures/{name}.png)\n");
         }
