@@ -4,6 +4,7 @@
 //! and cleans up what iceoryx2 left behind — so no process or shared-memory segment outlives the
 //! run. Children also die with a launcher that is killed outright (see `process`).
 
+mod args;
 mod process;
 pub mod processes;
 
@@ -12,88 +13,33 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use shared::{Config, ConfigArgs};
+use shared::Config;
 use tokio::signal::unix::{signal, SignalKind};
 
 use crate::run_dir::{self, RunDirError, Start};
+pub use args::{Host, LaunchArgs};
 use process::{Proc, GIVE_UP_AFTER, QUICK_DEATH};
 
-/// Options of `learner launch`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct LaunchArgs {
-    #[command(flatten)]
-    pub config: ConfigArgs,
-    /// Run directory (default: runs/<profile>-<variant>).
-    #[arg(long, value_name = "DIR")]
-    pub run_dir: Option<PathBuf>,
-    /// Continue from the newest checkpoint in the run directory. Needed, like --fresh, to start in
-    /// a directory that already holds a run; the config must match the run's (see run_dir).
-    #[arg(long)]
-    pub resume: bool,
-    /// Start over in a run directory that already holds a run: move it aside to
-    /// DIR.replaced-<UTC time> (nothing is deleted), then train from scratch.
-    #[arg(long, conflicts_with = "resume")]
-    pub fresh: bool,
-    /// Actor processes on this host (default: training.actors, every actor of the run).
-    #[arg(long, value_name = "N")]
-    pub local_actors: Option<usize>,
-    /// Id of this host's first actor; hosts of one run take disjoint id ranges.
-    #[arg(long, value_name = "K", default_value_t = 0)]
-    pub first_actor: usize,
-    /// Learner host: also start a bridge that listens for actor hosts on these zenoh endpoints
-    /// (none given: network.listen).
-    #[arg(long, value_name = "ENDPOINT", num_args = 0..)]
-    pub listen: Option<Vec<String>>,
-    /// Actor host: start no learner; a bridge carries this host's actors to the learner host's
-    /// endpoint (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
-    pub connect: Vec<String>,
-    /// Start no live page for this run (the same as `--set watch.enabled=false`).
-    #[arg(long)]
-    pub no_watch: bool,
-}
-
-impl LaunchArgs {
-    /// The bridge this host needs, if any: its role and endpoints.
-    fn bridge(&self, config: &Config) -> Option<(&'static str, Vec<String>)> {
-        if !self.connect.is_empty() {
-            Some(("actors", self.connect.clone()))
-        } else {
-            let listen = self.listen.as_ref()?;
-            Some(("learner", if listen.is_empty() { config.network.listen.clone() } else { listen.clone() }))
-        }
-    }
-}
-
 pub fn launch(args: &LaunchArgs) -> Result<()> {
-    let mut config = args.config.load()?;
+    let mut config = args.load_config()?;
     // The page runs beside the learner; an actor host shows nothing of its own.
     config.watch.enabled &= !args.no_watch && args.connect.is_empty();
     if config.watch.enabled {
         crate::watch::access_token(&config.watch)?;
     }
+    let host = args.host(&config)?;
     // `--listen E` / `--connect E` replace the config's endpoints for the bridge: hold them to the
     // config's network rules (a listener off loopback needs TLS or user/password) before anything
     // is written or started, with the exit code of a bad config.
-    if let Some((role, endpoints)) = args.bridge(&config) {
+    if let Some((role, endpoints)) = &host.bridge {
         let mut opened = config.clone();
-        if role == "learner" { opened.network.listen = endpoints } else { opened.network.connect = endpoints }
+        if *role == "learner" { opened.network.listen = endpoints.clone() } else { opened.network.connect = endpoints.clone() }
         shared::config::validate(&opened)?;
     }
     let run_dir = args.run_dir.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/{}-{}", config.profile, config.model.variant.name().to_lowercase()))
     });
     let logs = run_dir.join("logs");
-    let local = args.local_actors.unwrap_or(config.training.actors);
-    // Ids beyond the run's total would overlap another host's range (or exceed the services).
-    anyhow::ensure!(
-        args.first_actor.saturating_add(local) <= config.training.actors,
-        "--first-actor {} with {local} actors needs ids up to {}, but the run has training.actors = {} \
-         (every host gives the same --total-actors and its own range of ids)",
-        args.first_actor, (args.first_actor + local).saturating_sub(1), config.training.actors
-    );
-    anyhow::ensure!(local > 0 || args.listen.is_some(), "no actors to start: --local-actors 0 needs --listen (a learner host)");
-    anyhow::ensure!(args.connect.is_empty() || args.listen.is_none(), "--connect (an actor host) and --listen (the learner host) exclude each other");
     // Before anything is written: a refused start leaves the directory as it was. With --fresh the
     // old run is moved aside here and the learner starts with neither flag in the emptied directory.
     if let Some(aside) = run_dir::prepare(&run_dir, &config, Start::from_flags(args.resume, args.fresh)).map_err(RunDirError::into_anyhow)? {
@@ -103,8 +49,8 @@ pub fn launch(args: &LaunchArgs) -> Result<()> {
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
     let plan = Plan {
         learner: args.connect.is_empty(),
-        actor_ids: (args.first_actor..args.first_actor + local).collect(),
-        bridge: args.bridge(&config),
+        actor_ids: (host.first_actor..host.first_actor + host.local_actors).collect(),
+        bridge: host.bridge,
         resume: args.resume,
     };
     // current_thread on the main thread, and it must stay so: children get their parent-death signal
