@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduce the paper's Table 1 and figures (SPEC §7) for one profile:
+# Reproduce the paper's Table 1 and figures for one profile:
 #   1. generate the validation and transfer datasets (once per profile and seed);
 #   2. train each variant for M minutes with 16 actors (`learner launch`), keeping every checkpoint;
 #   3. evaluate every checkpoint on the ID validation sets, probe the final encoders on the transfer

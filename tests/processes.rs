@@ -1,4 +1,4 @@
-//! The running system (SPEC §5) with real processes: `learner launch` starting a learner and four
+//! The running system with real processes: `learner launch` starting a learner and four
 //! actors on the smoke profile, over real iceoryx2, then faults injected with kill -9.
 
 use std::time::Duration;

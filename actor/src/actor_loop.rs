@@ -1,4 +1,4 @@
-//! The actor's loop (SPEC §5, the supplement's data-gathering box):
+//! The actor's loop (the supplement's data-gathering box):
 //!
 //! ```text
 //! wait for the learner's weights

@@ -1,4 +1,4 @@
-//! The actor's history: a ring of the most recent steps (SPEC §1, §5; the paper's "data buffer of
+//! The actor's history: a ring of the most recent steps (the paper's "data buffer of
 //! 250 timesteps") and the cutting of history slices from it.
 //!
 //! Entry s holds o_s with its ground truth, the world-model loss l_s (known once o_s exists and two

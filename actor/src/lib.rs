@@ -1,5 +1,5 @@
 //! The actor: a rapier3d playroom rendered by wgpu, the self-model policy in tch, and the loop that
-//! feeds history slices to the learner (SPEC §2, §4, §5).
+//! feeds history slices to the learner (ARCHITECTURE.md, "Data flow").
 
 pub mod actor_loop;
 pub mod dataset;

@@ -1,4 +1,4 @@
-//! `actor`: one playroom and the self-model policy, as a process (SPEC §5), plus tools to look at
+//! `actor`: one playroom and the self-model policy, as a process, plus tools to look at
 //! the playroom. Thin: parse flags, set up logging, hand over to the library.
 
 use std::process::ExitCode;
@@ -14,7 +14,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Act in one playroom and feed history slices to the learner over iceoryx2 (SPEC §5).
+    /// Act in one playroom and feed history slices to the learner over iceoryx2.
     Run(actor::RunArgs),
     /// Run a random policy for a few steps; write the frames as PNGs and the ground truth as JSON.
     Snapshot(actor::tools::snapshot::SnapshotArgs),
@@ -22,11 +22,11 @@ enum Command {
     Shapes(actor::tools::shapes::ShapesArgs),
     /// Time one playroom single-threaded (physics, render, both) and the full actor step by stage.
     Bench(actor::tools::bench::BenchArgs),
-    /// Self-prediction maps for a rollout of a trained agent, as PNGs (SPEC §7, paper Figure 5).
+    /// Self-prediction maps for a rollout of a trained agent, as PNGs (the paper's Figure 5).
     Selfpred(actor::tools::selfpred::SelfPredArgs),
     /// A video of a trained agent acting in a seeded room: camera beside a plan, as a GIF.
     Replay(actor::tools::replay::ReplayArgs),
-    /// Generate the evaluation datasets (ID validation, transfer) with a random policy (SPEC §7).
+    /// Generate the evaluation datasets (ID validation, transfer) with a random policy (docs/datasets.md).
     Dataset(actor::dataset::DatasetArgs),
 }
 

@@ -1,4 +1,4 @@
-//! Slices from live actors → a batch (SPEC §5, learner step 1).
+//! Slices from live actors → a batch, taken evenly from the actors that are alive.
 //!
 //! Every received slice is checked against this learner's layout and the physical limits of its
 //! config, and against what the same actor sent before (counters only move forward, and no faster

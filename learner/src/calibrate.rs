@@ -1,5 +1,5 @@
-//! Loss-bin calibration (SPEC §4): C should lie "above almost all ego-motion losses, below almost all
-//! object-play losses of a random-policy model after its first 10–30k steps".
+//! Loss-bin calibration, by the supplement's rule: C should lie above almost all ego-motion losses,
+//! below almost all object-play losses of a random-policy model after its first 10–30k steps.
 //!
 //! The data: with `evaluation.record_losses = true` the learner appends, for every slice it accepts,
 //! the recorded world-model loss l_{t+1} (the loss on a_t, computed by the actor at acting time) and
@@ -191,7 +191,7 @@ fn summary(sorted: &[f64]) -> Summary {
     }
 }
 
-/// SPEC §4's rule on two loss samples (any order).
+/// The rule for C (module docs) on two loss samples (any order).
 pub fn propose(ego: &[f64], play: &[f64], tail: f64) -> Proposal {
     let (mut ego, mut play) = (ego.to_vec(), play.to_vec());
     ego.sort_by(f64::total_cmp);

@@ -1,4 +1,4 @@
-//! The learner's loop (SPEC §5, the supplement's update box):
+//! The learner's loop (the supplement's update box):
 //!
 //! ```text
 //! broadcast the current weights

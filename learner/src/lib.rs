@@ -1,5 +1,5 @@
 //! The learner: assembles batches from live actors, runs the libtorch updates, broadcasts weights,
-//! checkpoints and writes metrics (SPEC §3, §5); and `launch`, the supervisor of a whole run.
+//! checkpoints and writes metrics; and `launch`, the supervisor of a whole run.
 
 pub mod atomic;
 pub mod batcher;

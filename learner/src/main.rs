@@ -1,5 +1,5 @@
-//! `learner`: batches from live actors, libtorch updates, weight broadcast, checkpoints and metrics
-//! (SPEC §5). Thin: parse flags, set up logging, hand over to the library.
+//! `learner`: batches from live actors, libtorch updates, weight broadcast, checkpoints and metrics.
+//! Thin: parse flags, set up logging, hand over to the library.
 
 use std::process::ExitCode;
 
@@ -14,17 +14,17 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Train on slices from the actors and broadcast weights back (SPEC §5).
+    /// Train on slices from the actors and broadcast weights back.
     Run(learner::RunArgs),
     /// Start a learner and N actors as processes, supervise them, stop them cleanly (what launch.sh runs).
     Launch(learner::launch::LaunchArgs),
-    /// Fit elastic-net transfer probes on every encoder layer; write probe.json (SPEC §7).
+    /// Fit elastic-net transfer probes on every encoder layer; write probe.json.
     Probe(learner::probe::ProbeArgs),
-    /// Draw training curves of one or more runs as PNGs (SPEC §7).
+    /// Draw training curves of one or more runs as PNGs.
     Plot(learner::plot::PlotArgs),
-    /// Propose loss bins C from a short ID-RP run's recorded losses (SPEC §4).
+    /// Propose loss bins C from a short ID-RP run's recorded losses.
     Calibrate(learner::calibrate::CalibrateArgs),
-    /// Evaluate checkpoints on the ID validation sets; append to DIR/validation.csv (SPEC §7).
+    /// Evaluate checkpoints on the ID validation sets; append to DIR/validation.csv.
     Validate(learner::validation::ValidateArgs),
     /// Write Table 1 (ours beside the paper's) as report.md and report.json from run directories.
     Report(learner::report::ReportArgs),

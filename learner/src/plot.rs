@@ -1,4 +1,4 @@
-//! `learner plot`: the training curves of SPEC §7 as PNGs, several runs per figure — WM training loss,
+//! `learner plot`: the paper's training curves as PNGs, several runs per figure — WM training loss,
 //! for LF-SP runs the latent-future loss (on a log axis), play-state frequency, for 2-object runs
 //! the 2-object frequency and mean agent–object distance, and the easy/hard validation losses when
 //! `validation.csv` exists. Like the paper's figures, each run is

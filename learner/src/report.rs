@@ -1,4 +1,4 @@
-//! `learner report`: the paper's Table 1 with our figures beside it (SPEC §7), from run directories
+//! `learner report`: the paper's Table 1 with our figures beside it, from run directories
 //! that `learner launch`, `learner validate` and `learner probe` filled. Writes `report.md` (table,
 //! figures, commands, config, machine, wall time) and `report.json` (one object per variant run).
 

@@ -1,4 +1,4 @@
-//! ID validation (SPEC §7): the world model's loss and 3-class accuracy on the easy and hard ID
+//! ID validation: the world model's loss and 3-class accuracy on the easy and hard ID
 //! validation sets, every `evaluation.validate_every` updates and post hoc on checkpoints
 //! (`learner validate`). Figures go to `validation.csv` in the run directory and to TensorBoard.
 
@@ -17,7 +17,7 @@ use crate::metrics::Metrics;
 
 /// Examples per forward pass.
 const BATCH: usize = 64;
-/// Ego-motion entries and entries per object slot of an action (SPEC §2).
+/// Ego-motion entries (forward speed, yaw rate) and entries per object slot (force, torque) of an action.
 const EGO: usize = 2;
 const PER_SLOT: usize = 6;
 
@@ -68,7 +68,7 @@ impl DimCounts {
         if shares.is_empty() { f64::NAN } else { shares.iter().sum::<f64>() / shares.len() as f64 }
     }
 
-    /// The groups of SPEC §7. Force is entries 0..3 of each slot, torque 3..6.
+    /// The groups of the paper's Table 1. Force is entries 0..3 of each slot, torque 3..6.
     pub fn groups(&self) -> GroupAccuracy {
         let slots = (self.correct.len().saturating_sub(EGO)) / PER_SLOT;
         let within = |r: Range<usize>| (0..slots).flat_map(move |s| r.clone().map(move |j| EGO + PER_SLOT * s + j));

@@ -1,4 +1,4 @@
-//! The evaluation datasets on disk (SPEC §7): one definition of their format, used by the writer
+//! The evaluation datasets on disk (docs/datasets.md): one definition of their format, used by the writer
 //! (`actor dataset`) and by every reader (the learner's ID validation, the transfer probes).
 //!
 //! A set is a directory holding `manifest.json` ([`Manifest`]) and raw little-endian arrays

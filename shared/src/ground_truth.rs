@@ -1,10 +1,10 @@
-//! Per-step ground truth of a playroom (SPEC §2). Used for metrics and datasets only, never as a model
+//! Per-step ground truth of a playroom. Used for metrics and datasets only, never as a model
 //! input. Plain-old-data (`bytemuck::Pod`, no padding) so it travels inside a history slice as bytes.
 
 use bytemuck::{Pod, Zeroable};
 use serde::{Deserialize, Serialize};
 
-/// Object slots a playroom can hold (SPEC §2: N = 1 or 2).
+/// Object slots a playroom can hold (the paper's rooms have 1 or 2 objects).
 pub const MAX_OBJECTS: usize = 2;
 
 /// The 16 shapes' names, indexed by `ObjectTruth::shape_id` (meshes: `actor::playroom::shapes`).
@@ -67,7 +67,7 @@ pub struct GroundTruth {
 }
 
 impl GroundTruth {
-    /// A play state: at least one object is actionable (SPEC §1).
+    /// A play state: at least one object is actionable (in view and within δ of the agent).
     pub fn is_play_state(&self) -> bool {
         self.n_actionable >= 1
     }

@@ -1,4 +1,4 @@
-//! The one place that opens iceoryx2 services (SPEC §5). Every process opens every service through
+//! The one place that opens iceoryx2 services. Every process opens every service through
 //! [`Transport::open`], with sizes derived from the same config, so 16 actors fit and a process whose
 //! config disagrees gets a clear error instead of a silent mismatch.
 //!
@@ -255,7 +255,8 @@ impl Transport {
             .subscriber_max_borrowed_samples(2)
             .history_size(0)
             // Training data is never overwritten; actors use DiscardData so a full or dead learner
-            // never blocks them (crates.md pitfall 5), and credits keep the queues from filling.
+            // never blocks them (RetryUntilDelivered would: a kill -9'd learner's connection stays open
+            // until dead-node cleanup), and credits keep the queues from filling.
             .enable_safe_overflow(false)
             .open_or_create_with_attributes(&verify)
             .map_err(|e| svc_err("history", &e))?;
@@ -358,7 +359,8 @@ impl Transport {
     }
 
     /// The learner's weight publisher, sized for blobs of `max_len` bytes. Preallocation is capped:
-    /// subscribers copy weights out at once, so a handful of chunks suffices (crates.md pitfall 4).
+    /// subscribers copy weights out at once, so a handful of chunks suffices (iceoryx2's default,
+    /// a chunk per subscriber buffer and borrow slot, would take gigabytes of /dev/shm for 20 MB weights).
     pub fn weights_publisher(&self, max_len: usize) -> Result<WeightsPublisher, TransportError> {
         self.weights
             .publisher_builder()

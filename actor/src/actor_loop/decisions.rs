@@ -9,7 +9,7 @@ use shared::GroundTruth;
 /// Where a decision was made, from the ground truth of o_t.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StateKind {
-    /// An object is actionable (SPEC §1).
+    /// An object is actionable: in view and within δ of the agent.
     Play,
     /// An object is in view but farther than δ.
     ObjectInView,

@@ -1,4 +1,4 @@
-//! `actor dataset`: the evaluation datasets of SPEC §7, drawn with a random policy in 16 one-object
+//! `actor dataset`: the evaluation datasets (docs/datasets.md), drawn with a random policy in 16 one-object
 //! playrooms, one per shape, and written under `evaluation.dataset_dir` (or `--out`).
 //!
 //! # Sets

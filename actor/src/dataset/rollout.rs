@@ -1,5 +1,5 @@
-//! A random policy acting in one one-object playroom, in short episodes (SPEC §7: "data from a
-//! random policy in 16 one-object playrooms, one per shape").
+//! A random policy acting in one one-object playroom, in short episodes (the evaluation data
+//! come from a random policy in 16 one-object playrooms, one per shape).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

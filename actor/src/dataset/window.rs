@@ -29,7 +29,7 @@ pub struct IdExample {
 }
 
 impl IdExample {
-    /// The split rule (SPEC §7): hard when the object is in a play state on o_t, the frame a_t was
+    /// The ID validation split: hard when the object is in a play state on o_t, the frame a_t was
     /// chosen on.
     pub fn is_hard(&self) -> bool {
         self.frames[1].truth.is_play_state()

@@ -1,4 +1,4 @@
-//! The action vector's layout (SPEC §2): a[0] forward speed, a[1] yaw rate, then per object slot
+//! The action vector's layout: a[0] forward speed, a[1] yaw rate, then per object slot
 //! force (3) and torque (3) on world axes; the slot assignment; and the masked action.
 
 /// Ego-motion entries before the first slot.

@@ -1,4 +1,4 @@
-//! The agent: a sphere resting on the floor with a camera at its centre (SPEC §2). It only moves
+//! The agent: a sphere resting on the floor with a camera at its centre. It only moves
 //! forward/backward and turns, so it never tips; its pose is three numbers.
 
 use rapier3d::glamx::Vec3;

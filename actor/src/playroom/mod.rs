@@ -1,4 +1,4 @@
-//! The playroom environment (SPEC §2): a rapier3d room with the agent and 1–2 objects, seen through
+//! The playroom environment: a rapier3d room with the agent and 1–2 objects, seen through
 //! the agent's wgpu-rendered camera.
 
 pub mod action;

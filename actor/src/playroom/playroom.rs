@@ -1,4 +1,4 @@
-//! One playroom (SPEC §2): the room's physics, the agent, the renderer, the scene schedule, and the
+//! One playroom: the room's physics, the agent, the renderer, the scene schedule, and the
 //! step that turns an action into a masked action, a new frame and its ground truth.
 
 use rand::SeedableRng;
@@ -32,7 +32,7 @@ pub enum PlayroomError {
 /// What one step did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepResult {
-    /// The action as it acted: clamped, empty slots and blocked ego-motion zeroed (SPEC §2).
+    /// The action as it acted: clamped, empty slots and blocked ego-motion zeroed.
     pub masked_action: Vec<f32>,
     /// The step ended a scene, and the current frame is the first of a new one.
     pub new_scene: bool,

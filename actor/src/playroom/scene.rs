@@ -1,4 +1,4 @@
-//! A scene: what a reset draws (SPEC §2). Objects uniformly from the 16 shapes (or the fixed one),
+//! A scene: what a reset draws. Objects uniformly from the 16 shapes (or the fixed one),
 //! placed uniformly in the room at random orientations just above the floor; the agent placed
 //! uniformly, upright, facing a random direction, clear of the objects; a length uniform in
 //! [scene_length_min, scene_length_max).

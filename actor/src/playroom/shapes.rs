@@ -1,6 +1,6 @@
-//! The 16 object shapes (SPEC §2): four families (spheres, boxes, cones, cylinders) × four aspect
+//! The 16 object shapes: four families (spheres, boxes, cones, cylinders) × four aspect
 //! ratios. Each shape is a point cloud whose convex hull is both the collider and the drawn mesh, so
-//! what the agent sees is exactly what collides. Dimensions are ours (SPEC §9): toys of 0.3–0.6 m.
+//! what the agent sees is exactly what collides. Dimensions are ours (not in the paper): toys of 0.3–0.6 m.
 
 use rapier3d::glamx::Vec3;
 

@@ -1,5 +1,5 @@
 //! The agent's camera: at the sphere's centre, looking along the heading and pitched down
-//! (SPEC §2: pitch −20°, vertical FOV 60°, aspect from the image size).
+//! (ours: pitch −20°, vertical FOV 60°, aspect from the image size).
 
 use rapier3d::glamx::glam::camera::rh::{proj::directx::perspective, view::look_to_mat4};
 use rapier3d::glamx::{Mat4, Vec3};

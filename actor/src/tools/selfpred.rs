@@ -1,4 +1,4 @@
-//! `actor selfpred`: self-prediction maps (SPEC §7, the paper's Figure 5) for a rollout of a trained
+//! `actor selfpred`: self-prediction maps (the paper's Figure 5) for a rollout of a trained
 //! agent. Every step writes one PNG: the frame (an orange border in a play state) beside the
 //! self-model's score σ(a) — its expected loss bins summed over the horizon — for a grid of
 //! ego-motion actions (forward speed down the rows from +1, yaw rate across from −1) and for a grid

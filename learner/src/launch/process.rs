@@ -75,7 +75,8 @@ impl Proc {
         }
     }
 
-    /// Reap the child if it exited (iceoryx2 treats an unreaped child as alive; crates.md pitfall 7).
+    /// Reap the child if it exited: iceoryx2 counts a child its parent has not waited on as alive, and
+    /// never frees its slots.
     pub fn exited(&mut self) -> Option<std::process::ExitStatus> {
         let status = self.child.as_mut()?.try_wait().ok()??;
         self.child = None;

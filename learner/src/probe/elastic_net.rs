@@ -1,4 +1,4 @@
-//! Elastic-net linear probes in libtorch (SPEC §7): multi-output least squares and multinomial
+//! Elastic-net linear probes in libtorch: multi-output least squares and multinomial
 //! logistic regression, both with the penalty α(ρ‖W‖₁ + (1−ρ)/2‖W‖²) on the weights and none on the
 //! intercept, solved by FISTA (proximal gradient with soft-thresholding and momentum).
 //!

@@ -1,6 +1,6 @@
 //! Probe features: every layer of both encoders (the WM's and the SM's), each conv map average-pooled
-//! to at most `evaluation.probe_pool`² cells and flattened, plus the FC latent (SPEC §7: "large conv
-//! layers may be average-pooled to a fixed size first").
+//! to at most `evaluation.probe_pool`² cells and flattened, plus the FC latent (the pooling is
+//! ours; the paper does not say how it fed large conv layers).
 
 use shared::model::Models;
 use tch::{Kind, Tensor};

@@ -1,4 +1,4 @@
-//! Transfer probes (SPEC §7): elastic-net linear read-outs of every layer of both encoders on the
+//! Transfer probes: elastic-net linear read-outs of every layer of both encoders on the
 //! transfer sets, the best (layer, α) per task chosen on val, reported on test in the units of the
 //! paper's Table 1. `learner probe` writes `probe.json` into the run directory and prints a table.
 //!

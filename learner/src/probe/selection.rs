@@ -1,6 +1,6 @@
 //! For one task: screen every layer with a closed-form ridge probe, fit every α of the elastic net
-//! on the best few, choose the best (layer, α) on val, report it on test (SPEC §7: "pick the best
-//! per agent on validation; report test").
+//! on the best few, choose the best (layer, α) on val, report it on test, as the paper
+//! does (the best model per agent chosen on validation, evaluated on test).
 
 use std::time::Instant;
 

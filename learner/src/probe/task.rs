@@ -1,4 +1,5 @@
-//! The three transfer tasks (SPEC §7) and their figures in the units of the paper's Table 1.
+//! The three transfer tasks (object presence, localisation, 16-way recognition) and their figures in
+//! the units of the paper's Table 1.
 
 use shared::dataset::{Labels, SetKind};
 use tch::{Kind, Tensor};

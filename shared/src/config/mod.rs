@@ -121,7 +121,7 @@ impl Config {
         2 + 6 * self.playroom.n_objects
     }
 
-    /// Slices each actor contributes per batch (`batch_size / actors`, SPEC §5).
+    /// Slices each actor contributes per batch (`batch_size / actors`: 32 / 16 = 2 in the paper).
     pub fn slices_per_actor(&self) -> usize {
         self.training.batch_size / self.training.actors
     }

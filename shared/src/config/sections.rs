@@ -1,9 +1,9 @@
-//! The sections of a `Config`. Defaults are the paper's numbers (SPEC §2–§5, the supplement); where
+//! The sections of a `Config`. Defaults are the paper's numbers (its main text and supplement); where
 //! the paper is silent the default is ours and the comment says why.
 
 use serde::{Deserialize, Serialize};
 
-/// The five agents of the paper (SPEC §6).
+/// The five agents of the paper's Table 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 pub enum Variant {
     /// Inverse-dynamics world model, self-model policy.
@@ -67,7 +67,7 @@ impl std::str::FromStr for Variant {
     }
 }
 
-/// The simulated room, the agent and its camera (SPEC §2).
+/// The simulated room, the agent and its camera.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlayroomConfig {
@@ -169,7 +169,7 @@ pub enum Fusion {
     Early,
 }
 
-/// Network sizes and the variant (SPEC §3, §6).
+/// Network sizes and the variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelConfig {
@@ -218,7 +218,7 @@ impl Default for ModelConfig {
     }
 }
 
-/// How an actor chooses actions (SPEC §4).
+/// How an actor chooses actions.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PolicyConfig {
@@ -265,7 +265,7 @@ impl Default for PolicyConfig {
     }
 }
 
-/// The learner's loop (SPEC §3, §5; supplement "Training details").
+/// The learner's loop (supplement "Training details").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainingConfig {
@@ -327,7 +327,7 @@ impl Default for TrainingConfig {
     }
 }
 
-/// iceoryx2 services between actors and the learner (SPEC §5).
+/// iceoryx2 services between actors and the learner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TransportConfig {
@@ -378,7 +378,7 @@ impl Default for TransportConfig {
     }
 }
 
-/// Validation sets, transfer probes and reports (SPEC §7).
+/// Validation sets, transfer probes and reports.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvaluationConfig {
@@ -393,7 +393,7 @@ pub struct EvaluationConfig {
     pub transfer_test: usize,
     /// Where datasets are written and read.
     pub dataset_dir: String,
-    /// Conv feature maps are average-pooled to at most this side before probing (SPEC §7 allows it).
+    /// Conv feature maps are average-pooled to at most this side before probing (ours).
     pub probe_pool: usize,
     /// Elastic-net penalty strengths tried on the validation split, increasing.
     pub probe_alphas: Vec<f64>,
@@ -402,8 +402,8 @@ pub struct EvaluationConfig {
     /// Seed of the dataset generators.
     pub dataset_seed: u64,
     /// The learner appends, per received slice, the recorded loss l_{t+1} and whether o_t is a play
-    /// state to `losses.csv` in its run directory: the data `learner calibrate` proposes C from
-    /// (SPEC §4). Off by default: it grows by one line per slice.
+    /// state to `losses.csv` in its run directory: the data `learner calibrate` proposes C from.
+    /// Off by default: it grows by one line per slice.
     pub record_losses: bool,
     /// Steps of one dataset episode: a reset, then a random policy for this many steps (ours;
     /// short episodes give many scenes per set).

@@ -9,7 +9,7 @@ use tch::{Kind, Tensor};
 
 use super::{score_candidates, Encoding, Models};
 
-/// Entries of the action vector the maps' axes move (the layout of SPEC §2: forward speed, yaw
+/// Entries of the action vector the maps' axes move (the action vector's layout: forward speed, yaw
 /// rate, then per object slot force x, y, z and torque x, y, z).
 pub const FORWARD: usize = 0;
 pub const YAW: usize = 1;

@@ -1,4 +1,4 @@
-//! The neural models (SPEC §3, §4): encoders, the world model (ID, LF), the self-model, the policy,
+//! The neural models: encoders, the world model (ID, LF), the self-model, the policy,
 //! and the learner's update with its Adam optimiser.
 //!
 //! Parameter names are paths (`wm.encoder.conv0.weight`, `lf.fc0.bias`, `sm.heads.weight`), so the

@@ -195,7 +195,7 @@ impl Models {
         })
     }
 
-    /// The actor's world-model loss l_s (SPEC §5): for ID variants, L_ID of predicting masked
+    /// The actor's world-model loss l_s: for ID variants, L_ID of predicting masked
     /// a_{s−1} from o_{s−2}, o_{s−1}, o_s and masked a_{s−2}; for LF-SP, L_LF of predicting the top
     /// latent of o_s from those of o_{s−2}, o_{s−1} and a_{s−2}, a_{s−1}. `codes` are the encodings of
     /// o_{s−2}, o_{s−1}, o_s; `actions` and `masked_actions` are [a_{s−2}, a_{s−1}]. The raw actions
@@ -232,7 +232,7 @@ impl Models {
         all
     }
 
-    /// The optimiser's parameter groups (SPEC §3): `wm` (encoder, unless frozen, and ID head; L_ID),
+    /// The optimiser's parameter groups: `wm` (encoder, unless frozen, and ID head; L_ID),
     /// `lf` (L_LF) and `sm` (L_Λ). Names sorted within each group.
     pub fn param_groups(&self) -> Vec<(&'static str, Vec<(String, Tensor)>)> {
         let sorted = |vars: HashMap<String, Tensor>| {

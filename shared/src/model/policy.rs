@@ -1,4 +1,4 @@
-//! The policy (SPEC §4): K uniform candidates, scored by the self-model's expected loss bins,
+//! The policy: K uniform candidates, scored by the self-model's expected loss bins,
 //! one sampled from π ∝ exp(β σ). RP variants, and every variant until two frames exist, act
 //! uniformly at random. All randomness comes from tch's RNG, which the caller seeds.
 

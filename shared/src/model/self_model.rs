@@ -1,4 +1,4 @@
-//! The self-model Λ_ψ (SPEC §3): its own encoder on o_{t−1}, o_t → a shared (action-free) MLP →
+//! The self-model Λ_ψ: its own encoder on o_{t−1}, o_t → a shared (action-free) MLP →
 //! concatenated with a proposed action → an MLP → T linear heads of |C|+1 logits over loss bins.
 
 use tch::nn::{self, Module};

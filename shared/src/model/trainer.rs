@@ -1,4 +1,4 @@
-//! The learner's update (SPEC §5, learner step 2): L_ID (+ L_LF) and L_Λ on a batch of slices,
+//! The learner's update: L_ID (+ L_LF) and L_Λ on a batch of slices,
 //! the element-wise clip, one Adam step per parameter group.
 
 use tch::{Device, Kind, Tensor};
@@ -11,7 +11,7 @@ use super::world_model::{InverseDynamics, LatentFuture};
 use crate::config::Config;
 use crate::weights::{self, WeightsError, WeightsFile};
 
-/// A batch of history slices at anchors t (SPEC §5), on any device.
+/// A batch of history slices at anchors t, on any device.
 #[derive(Debug)]
 pub struct Batch {
     /// o_{t−1}, o_t, o_{t+1}: [B,3,H,W,3] u8.

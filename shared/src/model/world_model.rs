@@ -1,4 +1,4 @@
-//! The world model ω (SPEC §3): the ID model (encoder + inverse-dynamics MLP), and for LF-SP the
+//! The world model ω: the ID model (encoder + inverse-dynamics MLP), and for LF-SP the
 //! latent-future MLP on the ID encoder's top conv layer.
 
 use tch::nn::{self, Module};

@@ -1,4 +1,4 @@
-//! The wire format between actors and the learner (SPEC §5).
+//! The wire format between actors and the learner.
 //!
 //! A history slice travels as one iceoryx2 sample: a `#[repr(C)]` [`SliceHeader`] as the user header
 //! and a byte payload laid out by [`SliceLayout`]. Floats come first so every section stays 4-byte
@@ -167,7 +167,7 @@ impl SliceError {
     }
 }
 
-/// One history slice at anchor t, owned (SPEC §5).
+/// One history slice at anchor t, owned.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HistorySlice {
     pub header: SliceHeader,
