@@ -36,7 +36,9 @@ STAMP="$VENV/.playroom-python-ok"
 # --- 1. Debian packages ---------------------------------------------------------------------------
 # fonts-dejavu-core: the TrueType font `learner plot` draws its text with (plotters ab_glyph, no fontconfig).
 DEB_PACKAGES=(mesa-vulkan-drivers libvulkan1 fonts-dejavu-core)
-if [ "$BROWSER" = 1 ]; then DEB_PACKAGES+=(chromium); fi
+# Only the tests need these: Chromium opens the live page, openssl makes the TLS test's certificates,
+# iproute2 builds the network-namespace test's hosts.
+if [ "$BROWSER" = 1 ]; then DEB_PACKAGES+=(chromium openssl iproute2); fi
 missing=()
 for p in "${DEB_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

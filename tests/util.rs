@@ -28,6 +28,14 @@ pub fn smoke_config() -> PathBuf {
 
 /// Tests that start processes on iceoryx2 run one at a time: they inspect /dev/shm and process
 /// trees, which parallel runs would confuse.
+/// A test whose prerequisite (root, a CLI tool) is missing says so and returns — except in CI
+/// (`CI` set, as `.ci/run` does), where scripts/setup.sh installs every prerequisite and a missing
+/// one is a failure, so that "N passed" there counts only tests that ran.
+pub fn missing_prerequisite(test: &str, why: &str) {
+    assert!(std::env::var_os("CI").is_none(), "{test} cannot run: {why}");
+    eprintln!("SKIPPED {test}: {why}");
+}
+
 pub fn serial() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())

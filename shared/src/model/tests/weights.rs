@@ -154,6 +154,9 @@ fn exported_weights_match_pytorch_with(fusion: Fusion) {
     let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
     let python = root.join(".venv/bin/python");
     if !python.exists() {
+        // In CI (`CI` set, as .ci/run does) a missing venv is a failure, so "N passed" counts only
+        // what ran; scripts/setup.sh makes it.
+        assert!(std::env::var_os("CI").is_none(), "{} is missing (scripts/setup.sh makes it)", python.display());
         eprintln!("SKIPPED exported_weights_match_pytorch: {} is missing", python.display());
         return;
     }
