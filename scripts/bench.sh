@@ -34,7 +34,7 @@ scripts/setup.sh --quiet
 source scripts/env.sh
 echo "==> building the benchmarks (release)"
 cargo build --release --workspace --bins --quiet
-cargo build --release -p playroom-shared -p playroom-bridge --examples --quiet
+cargo build --release -p playroom-model -p playroom-bridge --examples --quiet
 BIN=target/release
 OUT=bench
 mkdir -p "$OUT/raw"

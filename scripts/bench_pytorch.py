@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """One learner update (L_ID + L_LF + L_Λ, element-wise clip, Adam) in PyTorch on the network of
-shared/src/model/, for comparison with the Rust learner (shared/examples/bench_models.rs runs this).
+shared/model/src/, for comparison with the Rust learner (shared/model/examples/bench_models.rs runs this).
 
 Usage: bench_pytorch.py --arch JSON --variant ID-SP --bins 0.28 --batch 32 --threads 1 --iters 5
 Prints `ms_per_update=<median>`."""

@@ -1,4 +1,4 @@
-"""The Playroom networks in PyTorch, mirroring shared/src/model/ layer for layer and name for name,
+"""The Playroom networks in PyTorch, mirroring shared/model/src/ layer for layer and name for name,
 so weights exported by the Rust code (safetensors) load with `load_state_dict` as they are.
 Used by check_weights.py (parity) and bench_pytorch.py (speed)."""
 
@@ -10,7 +10,7 @@ import torch.nn.functional as F
 class Encoder(nn.Module):
     """12 conv 3x3 (padding 1) + ReLU, 2x2/2 max-pool (ceil mode) after every other layer (up to
     `max_pools`), one FC. `frames_in` = 3: an early-fusion encoder of stacked windows; single frames
-    enter it as still windows (the frame three times), as in shared/src/model/encoder.rs."""
+    enter it as still windows (the frame three times), as in shared/model/src/encoder.rs."""
 
     def __init__(self, channels, latent_dim, height, width, max_pools=None, frames_in=1):
         super().__init__()
@@ -74,7 +74,7 @@ class Models(nn.Module):
         self.sm.heads = nn.Linear(S, self.T * self.C)
 
     def losses(self, frames, actions, masked, recorded, bins, frozen_encoder=False):
-        """The learner's three losses (batch means), as shared/src/model/trainer.rs computes them."""
+        """The learner's three losses (batch means), as shared/model/src/trainer.rs computes them."""
         B = frames.shape[0]
         a_prev, a_cur = masked[:, 0], masked[:, 1]
         with torch.set_grad_enabled(torch.is_grad_enabled() and not frozen_encoder):

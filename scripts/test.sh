@@ -2,7 +2,7 @@
 # Run the whole test suite: set up what is missing (scripts/setup.sh), then test every crate of the
 # workspace in release mode (the same build the binaries use, so nothing is compiled twice). Set-up
 # here includes headless Chromium, in which a test opens the live page.
-# Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-shared config`.
+# Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config`.
 # The last line sums every test binary's result ("N passed, M failed"), since cargo's own last
 # line belongs to the (empty) doc tests.
 set -euo pipefail

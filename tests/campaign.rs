@@ -141,12 +141,12 @@ fn a_run_with_c_from_trains_with_the_c_its_twin_proposes_or_says_why_not() {
     .unwrap();
     let (code, out) = output(&mut campaign(&path, &[]));
     let twin = dir.path().join("campaign/twin");
-    let (from, c) = learner::calibrate::proposed_c(&twin).unwrap_or_else(|e| panic!("the campaign calibrates the twin: {e:#}\n{out}"));
+    let (from, c) = learner::evaluation::calibrate::proposed_c(&twin).unwrap_or_else(|e| panic!("the campaign calibrates the twin: {e:#}\n{out}"));
     assert_eq!(from, 5, "read from the plan's min_policy_version on");
     match c {
         Some(c) => {
             assert_eq!(code, 0, "{out}");
-            let config = shared::Config::load(&dir.path().join("campaign/SP/config.toml"), &[]).unwrap();
+            let config = protocol::Config::load(&dir.path().join("campaign/SP/config.toml"), &[]).unwrap();
             assert_eq!(config.policy.loss_bins, vec![c], "SP trains with its twin's C:\n{out}");
         }
         None => {
@@ -155,14 +155,14 @@ fn a_run_with_c_from_trains_with_the_c_its_twin_proposes_or_says_why_not() {
             assert!(!dir.path().join("campaign/SP").exists(), "SP never trains with another C");
             // A calibration that did separate (as one committed with the twin would be) is used as
             // it is on the next call: not made again, and SP trains with its C.
-            let file = twin.join(learner::calibrate::CALIBRATION_JSON);
+            let file = twin.join(learner::evaluation::calibrate::CALIBRATION_JSON);
             let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
             json["proposal"]["c1"] = serde_json::json!(0.7);
             std::fs::write(&file, json.to_string()).unwrap();
             let (code, again) = output(&mut campaign(&path, &[]));
             assert_eq!(code, 0, "{again}");
             assert!(!again.contains("==> calibrating"), "{again}");
-            let config = shared::Config::load(&dir.path().join("campaign/SP/config.toml"), &[]).unwrap();
+            let config = protocol::Config::load(&dir.path().join("campaign/SP/config.toml"), &[]).unwrap();
             assert_eq!(config.policy.loss_bins, vec![0.7], "{again}");
         }
     }
@@ -197,7 +197,7 @@ fn a_continued_run_starts_where_the_earlier_one_ended_and_leaves_it_as_it_was() 
     let updates = column(&metrics(&long), "update");
     assert_eq!(updates.first(), Some(&1.0), "its curves hold the earlier run's rows");
     assert!(updates.windows(2).all(|w| w[1] > w[0]) && updates.last() >= Some(&14.0), "{updates:?}");
-    let config = shared::Config::load(&long.join("config.toml"), &[]).unwrap();
+    let config = protocol::Config::load(&long.join("config.toml"), &[]).unwrap();
     assert_eq!((config.policy.beta, config.training.max_updates), (2.0, Some(14)), "the earlier run's overrides carry over");
 }
 

@@ -53,7 +53,7 @@ fn killing_the_launcher_outright_stops_every_process_of_the_run() {
     // They were stopped, not killed: the learner wrote its last checkpoint on the way out.
     let learner = log(&run, "learner");
     assert!(learner.contains("learner stopped"), "the learner did not stop cleanly:\n{learner}");
-    let left = shared::transport::leftovers(prefix);
+    let left = protocol::transport::leftovers(prefix);
     assert!(left.is_empty(), "iceoryx2 resources of the run remain: {left:?}");
 }
 

@@ -166,19 +166,19 @@ fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor
     // reach the learner (that actor joined, or slices refused). Its link is refused instead, and
     // it keeps retrying while host 1, on the same address, trains on undisturbed.
     let intruder_sets = ["training.actors=2".to_string(), format!("transport.service_prefix=\"it-net-intruder-{tag}\"")];
-    let intruder_config = shared::Config::load(&smoke_config(), &intruder_sets).expect("the intruder's config");
+    let intruder_config = protocol::Config::load(&smoke_config(), &intruder_sets).expect("the intruder's config");
     let intruder_log = dir.path().join("intruder.log");
     let mut intruder = intruder_on(&hosts[1], "tcp/10.213.2.1:7447", &intruder_sets, &intruder_log);
-    let layout = shared::wire::SliceLayout::new(&intruder_config);
+    let layout = protocol::wire::SliceLayout::new(&intruder_config);
     let stranger = intruder_config.training.actors as u64;
-    let fake = slice_of(&layout, shared::wire::SliceHeader { actor_id: stranger as u32, incarnation: 0xbad, ..layout.header() });
-    let local = shared::transport::Transport::open(&intruder_config, &format!("actor-{stranger}")).unwrap();
+    let fake = slice_of(&layout, protocol::wire::SliceHeader { actor_id: stranger as u32, incarnation: 0xbad, ..layout.header() });
+    let local = protocol::transport::Transport::open(&intruder_config, &format!("actor-{stranger}")).unwrap();
     let (publisher, notifier) = (local.history_publisher().unwrap(), local.history_notifier().unwrap());
     let refused = slices_refused(&learner_run);
     let host1_bridge = child_matching(launchers[2].id(), &["bridge", "--role actors"]).expect("host 1's bridge is running");
     let (before, knocking) = (metrics(&learner_run).len(), std::time::Instant::now());
     wait_for(LONG, "20 updates while the intruder retries", || {
-        shared::transport::Transport::publish_slice(&publisher, &layout, &fake).expect("handing the intruder a slice");
+        protocol::transport::Transport::publish_slice(&publisher, &layout, &fake).expect("handing the intruder a slice");
         let _ = notifier.notify();
         metrics(&learner_run).len() >= before + 20 && knocking.elapsed() >= Duration::from_secs(10)
     });
@@ -265,18 +265,18 @@ fn make_certs(dir: &Path) -> Option<()> {
 }
 
 /// The smoke profile as one "host" of a bridged run: its own iceoryx2 prefix, a shared topic.
-fn bridged_host(host: &str, tag: &str, edit: impl FnOnce(&mut shared::config::NetworkConfig)) -> shared::Config {
-    let mut c = shared::Config::load(&smoke_config(), &[]).expect("smoke profile");
+fn bridged_host(host: &str, tag: &str, edit: impl FnOnce(&mut protocol::config::NetworkConfig)) -> protocol::Config {
+    let mut c = protocol::Config::load(&smoke_config(), &[]).expect("smoke profile");
     c.transport.service_prefix = format!("it-tls-{host}-{tag}");
     c.network.topic_prefix = format!("it-tls-{tag}");
     edit(&mut c.network);
-    shared::config::validate(&c).expect("valid network config");
+    protocol::config::validate(&c).expect("valid network config");
     c
 }
 
 /// A well-formed slice with `header` (zero actions and losses, every frame byte 7).
-fn slice_of(layout: &shared::wire::SliceLayout, header: shared::wire::SliceHeader) -> shared::wire::HistorySlice {
-    shared::wire::HistorySlice {
+fn slice_of(layout: &protocol::wire::SliceLayout, header: protocol::wire::SliceHeader) -> protocol::wire::HistorySlice {
+    protocol::wire::HistorySlice {
         header,
         actions: vec![0.0; layout.actions_len() / 4],
         masked_actions: vec![0.0; layout.actions_len() / 4],
@@ -287,9 +287,9 @@ fn slice_of(layout: &shared::wire::SliceLayout, header: shared::wire::SliceHeade
 }
 
 /// Publish slices as actor 0 on `from` until `to`'s subscriber holds one, or `within` passes.
-fn slice_arrives(from: &shared::Config, to: &shared::Config, within: Duration) -> bool {
-    use shared::transport::Transport;
-    let layout = shared::wire::SliceLayout::new(from);
+fn slice_arrives(from: &protocol::Config, to: &protocol::Config, within: Duration) -> bool {
+    use protocol::transport::Transport;
+    let layout = protocol::wire::SliceLayout::new(from);
     let actor = Transport::open(from, "actor-0").unwrap();
     let (publisher, notifier) = (actor.history_publisher().unwrap(), actor.history_notifier().unwrap());
     let learner = Transport::open(to, "learner").unwrap();
@@ -334,7 +334,7 @@ fn a_slice_crosses_a_tls_link_with_a_password_and_a_wrong_password_gets_nothing_
             n.auth_password = password.into();
         })
     };
-    let spawn = |config: shared::Config, role: bridge::Role, stop: std::sync::Arc<std::sync::atomic::AtomicBool>| {
+    let spawn = |config: protocol::Config, role: bridge::Role, stop: std::sync::Arc<std::sync::atomic::AtomicBool>| {
         let endpoints = vec![endpoint.clone()];
         std::thread::spawn(move || bridge::run(&config, role, &endpoints, stop))
     };

@@ -10,9 +10,9 @@ const LONG: Duration = Duration::from_secs(180);
 /// No node or service of the run remains, and — when no other iceoryx2 user is on the machine to
 /// confuse the count — no file in /dev/shm that was not there before.
 fn check_nothing_left(prefix: &str, shm_before: &std::collections::BTreeSet<String>) {
-    let left = shared::transport::leftovers(prefix);
+    let left = protocol::transport::leftovers(prefix);
     assert!(left.is_empty(), "iceoryx2 resources of the run remain: {left:?}");
-    if shared::transport::registered_nodes() == 0 {
+    if protocol::transport::registered_nodes() == 0 {
         let leaked: Vec<_> = shm_files().difference(shm_before).cloned().collect();
         assert!(leaked.is_empty(), "iceoryx2 files left in /dev/shm: {leaked:?}");
     } else {
@@ -56,7 +56,7 @@ fn four_actors_and_a_learner_train_until_max_updates_and_leave_nothing_behind() 
     wait_for(LONG, "the actors to lower their priority", || actors.iter().all(|(p, _)| nice(*p) >= (base + 10).min(19)));
     assert!(learner.iter().all(|(p, _)| nice(*p) == base), "the learner runs at the launcher's priority");
     // The per-run check sees the run while it is up, so an empty answer after it means something.
-    wait_for(LONG, "the run's iceoryx2 nodes", || shared::transport::leftovers("it-train").iter().any(|l| l.starts_with("node")));
+    wait_for(LONG, "the run's iceoryx2 nodes", || protocol::transport::leftovers("it-train").iter().any(|l| l.starts_with("node")));
     let status = wait_exit(&mut launcher, LONG);
     assert!(status.success(), "launch exited with {status}; learner log:\n{}", log(&run, "learner"));
 
@@ -71,7 +71,7 @@ fn four_actors_and_a_learner_train_until_max_updates_and_leave_nothing_behind() 
     assert_eq!(column(&rows, "actors_alive").last().copied(), Some(4.0));
     assert!(column(&rows, "env_steps").last().unwrap() >= &(200.0 * 8.0 / 2.0 * 3.0 * 0.9), "env steps per update follow gather_per_batch");
     assert!(run.join("config.toml").exists() && run.join("tb").is_dir());
-    assert!(!shared::Config::load(&run.join("config.toml"), &[]).unwrap().transport.service_prefix.is_empty());
+    assert!(!protocol::Config::load(&run.join("config.toml"), &[]).unwrap().transport.service_prefix.is_empty());
 
     for pid in seen {
         assert!(!alive(pid), "child {pid} outlived the launcher");
@@ -156,7 +156,7 @@ fn a_termination_request_survives_the_signal_after_it_and_sigcont_alone_stops_no
     let learner = child_matching(launcher.id(), &["learner", " run "]).expect("learner is running");
     // Stopped, the actor holds SIGTERM pending; SIGCONT resumes it with both pending, and the kernel
     // delivers the lower number first: SIGTERM (15), then SIGCONT (18) — which iceoryx2's one signal
-    // slot kept instead (shared::termination). Without the stop the order is up to the scheduler.
+    // slot kept instead (protocol::termination). Without the stop the order is up to the scheduler.
     // SAFETY: kill(2) on a process of this test's run; at worst it fails with ESRCH.
     unsafe {
         libc::kill(actor as i32, libc::SIGSTOP);
@@ -185,15 +185,15 @@ fn malformed_slices_are_refused_counted_and_never_trained_on() {
     wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
 
     let set = format!("transport.service_prefix=\"{prefix}\"");
-    let config = shared::Config::load(&smoke_config(), &[set]).unwrap();
+    let config = protocol::Config::load(&smoke_config(), &[set]).unwrap();
     {
-        let transport = shared::transport::Transport::open(&config, "malformed-publisher").unwrap();
+        let transport = protocol::transport::Transport::open(&config, "malformed-publisher").unwrap();
         let publisher = transport.history_publisher().unwrap();
         let notifier = transport.history_notifier().unwrap();
-        let layout = shared::wire::SliceLayout::new(&config);
+        let layout = protocol::wire::SliceLayout::new(&config);
         let good = || {
             let mut sample = publisher.loan_slice(layout.payload_len()).unwrap();
-            *sample.user_header_mut() = shared::wire::SliceHeader { actor_id: 2, incarnation: 99, ..layout.header() };
+            *sample.user_header_mut() = protocol::wire::SliceHeader { actor_id: 2, incarnation: 99, ..layout.header() };
             sample
         };
         let mut wrong_version = good();

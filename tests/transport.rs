@@ -1,9 +1,9 @@
-//! The iceoryx2 services as `shared::transport` opens them: 16 actors fit, slices and weights
+//! The iceoryx2 services as `protocol::transport` opens them: 16 actors fit, slices and weights
 //! arrive intact, and a process with a disagreeing config gets a clear error.
 
-use shared::transport::Transport;
-use shared::wire::{HistorySlice, SliceLayout};
-use shared::{Config, GroundTruth};
+use protocol::transport::Transport;
+use protocol::wire::{HistorySlice, SliceLayout};
+use protocol::{Config, GroundTruth};
 
 use crate::util::*;
 
@@ -26,14 +26,14 @@ fn sixteen_actors_publish_to_one_learner() {
     assert_eq!(learner.alive_nodes("actor-").len(), 16);
     for (k, p) in publishers.iter().enumerate() {
         let slice = HistorySlice {
-            header: shared::wire::SliceHeader { actor_id: k as u32, step: 100 + k as u64, ..layout.header() },
+            header: protocol::wire::SliceHeader { actor_id: k as u32, step: 100 + k as u64, ..layout.header() },
             actions: vec![0.25; 2 * layout.action_dim],
             masked_actions: vec![0.0; 2 * layout.action_dim],
             losses: vec![0.5; layout.horizon],
             truth: [GroundTruth::default(); 3],
             frames: vec![k as u8; layout.frames_len()],
         };
-        shared::transport::Transport::publish_slice(p, &layout, &slice).unwrap();
+        protocol::transport::Transport::publish_slice(p, &layout, &slice).unwrap();
     }
     let mut seen = vec![false; 16];
     while let Some(sample) = subscriber.receive().unwrap() {

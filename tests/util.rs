@@ -175,8 +175,8 @@ pub fn field(e: &std::collections::HashMap<String, String>, k: &str) -> u64 {
 
 /// A run directory as a finished run leaves it, made without training: the smoke profile's
 /// resolved config, metrics rows, two checkpoints and a log. Returns the config it holds.
-pub fn old_run(run_dir: &Path) -> shared::Config {
-    let config = shared::Config::load(&smoke_config(), &[]).unwrap();
+pub fn old_run(run_dir: &Path) -> protocol::Config {
+    let config = protocol::Config::load(&smoke_config(), &[]).unwrap();
     config.write_resolved(run_dir).unwrap();
     std::fs::write(run_dir.join("metrics.csv"), "update,wall_s,loss_id\n1,0.500,2.1\n2,1.000,2.0\n").unwrap();
     for v in [5, 10] {

@@ -16,10 +16,10 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use shared::model::{Models, Policy};
-use shared::transport::{HistoryPublisher, ProgressSubscriber, Transport, WeightsSubscriber};
-use shared::wire::{SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
-use shared::Config;
+use model::{Models, Policy};
+use protocol::transport::{ActorPorts, Transport};
+use protocol::wire::{PlayStats, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
+use protocol::Config;
 use tch::Tensor;
 
 use crate::history::History;
@@ -33,68 +33,23 @@ const STAGE_LOG_EVERY: u64 = 1000;
 /// Mixed into the scene seed for the slice-cutting RNG, so it draws a stream of its own.
 const SLICE_RNG: u64 = 0x5eed_511c;
 
+mod credits;
 mod decisions;
 mod preview;
 mod seeds;
+mod weights;
 mod window;
+use credits::Credits;
 use decisions::{Decisions, StateKind};
+use weights::WeightsState;
 use preview::Previews;
 use window::Window;
 
 /// Counters an actor reports with every slice (cumulative since it started).
 #[derive(Debug, Default, Clone, Copy)]
 pub struct ActorStats {
-    pub env_steps: u64,
-    pub play_steps: u64,
-    pub play2_steps: u64,
-    pub distance_sum: f64,
+    pub play: PlayStats,
     pub contributions: u64,
-}
-
-/// Where the actor stands with the learner's credits (backpressure).
-#[derive(Debug, Default)]
-struct Credits {
-    learner: u64,
-    /// Contributions numbered below this are given up: published before the current learner
-    /// appeared (lost with its predecessor), or written off after a long silence.
-    offset: u64,
-    /// The learner's count of this incarnation's contributions done (consumed, or skipped because a
-    /// later one was consumed), by our own numbering.
-    consumed: u64,
-    /// When `learner` or `consumed` last changed.
-    changed: Option<Instant>,
-}
-
-/// Weights the actor is acting with, and the broadcasts it refused.
-#[derive(Debug, Default)]
-struct WeightsState {
-    policy_version: Option<u64>,
-    /// The incarnation of the learner that broadcast the weights in use (once `policy_version` is set).
-    learner_incarnation: u64,
-    /// Broadcast blobs refused: of another format version, unreadable, or weights that do not fit
-    /// this model or hold NaN/inf. Each left the weights in use as they were.
-    refused: u64,
-}
-
-impl WeightsState {
-    /// Whether weights broadcast with `header` should replace those in use: the first weights, any
-    /// from another learner incarnation (a learner resumed from a checkpoint restarts at its older
-    /// version, and its predecessor's versions mean nothing to it), or a higher version from the
-    /// same incarnation. Anything else is a replay or a straggler and must not move the actor back.
-    /// Only weights actually taken are recorded here, so a refused blob's version, however high,
-    /// never blocks the good ones after it.
-    fn should_take(&self, header: &WeightsHeader) -> bool {
-        match self.policy_version {
-            None => true,
-            Some(in_use) => header.learner_incarnation != self.learner_incarnation || header.policy_version > in_use,
-        }
-    }
-
-    /// Record that the weights broadcast with `header` are now in use.
-    fn taken(&mut self, header: &WeightsHeader) {
-        self.policy_version = Some(header.policy_version);
-        self.learner_incarnation = header.learner_incarnation;
-    }
 }
 
 pub struct ActorLoop {
@@ -102,11 +57,7 @@ pub struct ActorLoop {
     config: Config,
     incarnation: u64,
     transport: Transport,
-    publisher: HistoryPublisher,
-    notifier: iceoryx2::port::notifier::Notifier<shared::transport::Svc>,
-    weights: WeightsSubscriber,
-    progress: ProgressSubscriber,
-    progress_listener: iceoryx2::port::listener::Listener<shared::transport::Svc>,
+    ports: ActorPorts,
     models: Models,
     policy: Policy,
     playroom: Playroom,
@@ -134,13 +85,13 @@ impl ActorLoop {
     pub fn new(config: Config, id: u32) -> Result<ActorLoop> {
         // Until the first weights say where the run stands (`begin` reseeds from there).
         let seed = seeds::scene_seed(config.training.seed, id, 0);
-        shared::model::init_torch(config.policy.threads);
+        model::init_torch(config.policy.threads);
         tch::manual_seed(seed as i64);
-        let device = shared::model::device(&config.policy.device);
+        let device = model::device(&config.policy.device);
         // Never 0 (the learner's empty slot); in the node name, so the learner can tell whether
         // this incarnation's process is alive before it lets another take over the id.
         let incarnation = rand::rng().next_u64() | 1;
-        let node = shared::transport::actor_node_name(id, incarnation);
+        let node = protocol::transport::actor_node_name(id, incarnation);
         let transport = Transport::open(&config, &node).context("opening iceoryx2 services")?;
         let fixed_shape = config.playroom.fixed_shape_per_actor.then_some(id as usize % 16);
         let playroom = Playroom::new(&config.playroom, seed, fixed_shape).context("building the playroom")?;
@@ -149,11 +100,7 @@ impl ActorLoop {
             id,
             incarnation,
             previews,
-            publisher: transport.history_publisher()?,
-            notifier: transport.history_notifier()?,
-            weights: transport.weights_subscriber()?,
-            progress: transport.progress_subscriber()?,
-            progress_listener: transport.progress_listener()?,
+            ports: ActorPorts::open(&transport)?,
             models: Models::new(&config, device),
             policy: Policy::new(&config),
             history: History::new(config.training.history_len, config.policy.horizon),
@@ -193,7 +140,7 @@ impl ActorLoop {
             if !self.step()? {
                 break;
             }
-            if self.step % STAGE_LOG_EVERY == 0 {
+            if self.step.is_multiple_of(STAGE_LOG_EVERY) {
                 self.log_stages(log_started.elapsed().as_secs_f64());
                 self.decisions.log(self.id, self.weights_state.policy_version.unwrap_or(0));
                 log_started = Instant::now();
@@ -276,7 +223,7 @@ impl ActorLoop {
         self.history.push_frame(self.step, self.playroom.scene_id(), self.playroom.frame(), truth, loss);
         self.count(&truth);
 
-        let go_on = self.step % self.config.training.gather_per_batch as u64 != 0 || self.contribute()?;
+        let go_on = !self.step.is_multiple_of(self.config.training.gather_per_batch as u64) || self.contribute()?;
         lap(&mut self.timer, |s| &mut s.history_publish);
         let waited = std::mem::take(&mut self.credit_waited);
         self.credit_waited_logged += waited;
@@ -304,13 +251,13 @@ impl ActorLoop {
 
     /// Show the live page the state just acted in (o_{t−1}, o_t) and the action taken.
     fn preview(&mut self, action: &[f32], sigma: Option<f64>) {
-        let Some((_, scene_id, truth, previous, frame)) = self.history.newest() else { return };
+        let Some(crate::history::Newest { scene_id, truth, previous, frame }) = self.history.newest() else { return };
         let version = self.weights_state.policy_version.unwrap_or(0);
-        self.previews.publish(self.step, scene_id, version, sigma, shared::transport::PreviewView { truth, action, previous, frame });
+        self.previews.publish(self.step, scene_id, version, sigma, protocol::transport::PreviewView { truth, action, previous, frame });
     }
 
     /// Encode the current frame into the window; return its ground truth.
-    fn observe(&mut self) -> shared::GroundTruth {
+    fn observe(&mut self) -> protocol::GroundTruth {
         let p = &self.config.playroom;
         let frame = Tensor::from_slice(self.playroom.frame())
             .view([1, p.image_height as i64, p.image_width as i64, 3])
@@ -319,11 +266,8 @@ impl ActorLoop {
         *self.playroom.ground_truth()
     }
 
-    fn count(&mut self, truth: &shared::GroundTruth) {
-        self.stats.env_steps += 1;
-        self.stats.play_steps += u64::from(truth.n_actionable >= 1);
-        self.stats.play2_steps += u64::from(truth.n_actionable >= 2);
-        self.stats.distance_sum += f64::from(truth.mean_distance);
+    fn count(&mut self, truth: &protocol::GroundTruth) {
+        self.stats.play.count(truth);
     }
 
     /// Block until the learner's weights arrive (an actor never acts with weights it was not sent).
@@ -359,7 +303,7 @@ impl ActorLoop {
         // One sample at a time, each released before the next is received: the port lends one
         // sample per publisher, and with several publishers (a restarted learner overlapping its
         // predecessor, a tool) the last to arrive is not necessarily the newest.
-        while let Some(sample) = self.weights.receive().context("receiving weights")? {
+        while let Some(sample) = self.ports.weights.receive().context("receiving weights")? {
             let header = *sample.user_header();
             if header.format_version != FORMAT_VERSION {
                 let reason = format!("format version {}, expected {FORMAT_VERSION}", header.format_version);
@@ -414,28 +358,16 @@ impl ActorLoop {
         // Each notice copied out and released before the next is received: the port lends one
         // sample at a time, and holding the last while receiving another ended an actor with
         // ExceedsMaxBorrows (campaign run ID-SP-s1, 2026-12-18) when two notices were waiting.
-        // Every notice counts, not only the last received: with two publishers the last to
-        // arrive is not the newest, and within one learner the count only grows.
-        while let Some(sample) = self.progress.receive().context("receiving progress")? {
+        while let Some(sample) = self.ports.progress.receive().context("receiving progress")? {
             let (learner, payload) = (sample.user_header().learner_incarnation, sample.payload().to_vec());
             drop(sample);
-            if learner != self.credits.learner {
-                // A new learner: whatever the old one had not consumed died with it.
-                self.credits = Credits { learner, offset: self.stats.contributions, consumed: 0, changed: Some(Instant::now()) };
-            }
-            let i = 2 * self.id as usize;
-            // More done than we ever sent would free every credit at once: not from our learner.
-            let plausible = |done: u64| done <= self.stats.contributions;
-            if payload.len() > i + 1 && payload[i] == self.incarnation && payload[i + 1] > self.credits.consumed && plausible(payload[i + 1]) {
-                self.credits.consumed = payload[i + 1];
-                self.credits.changed = Some(Instant::now());
-            }
+            self.credits.notice(learner, &payload, self.id, self.incarnation, self.stats.contributions);
         }
         Ok(())
     }
 
     fn in_flight(&self) -> u64 {
-        self.stats.contributions.saturating_sub(self.credits.offset.max(self.credits.consumed))
+        self.credits.in_flight(self.stats.contributions)
     }
 
     /// Publish one contribution once a credit is free. Waiting is bounded by events and termination,
@@ -454,82 +386,39 @@ impl ActorLoop {
             // flight, and then no credit would ever come back: after a long silence they are
             // written off. If they were only delayed (a learner busy validating), nothing is lost:
             // the learner's count is by our numbering and catches up with the next one consumed.
-            let quiet_since = self.credits.changed.map_or(waiting_since, |c| c.max(waiting_since));
+            let quiet_since = self.credits.changed().map_or(waiting_since, |c| c.max(waiting_since));
             if quiet_since.elapsed() >= timeout {
                 tracing::warn!(
                     id = self.id, in_flight = self.in_flight(), timeout_ms = timeout.as_millis() as u64,
                     "no credit came back; taking the contributions in flight as lost"
                 );
-                self.credits.offset = self.stats.contributions;
+                self.credits.write_off(self.stats.contributions);
                 break;
             }
-            let _ = self.progress_listener.timed_wait(|_| {}, Duration::from_millis(100));
+            self.ports.wait_for_progress(Duration::from_millis(100));
             self.take_newest_weights()?;
             self.read_credits()?;
         }
         if must_wait {
             self.credit_waited += waiting_since.elapsed().as_secs_f64();
         }
-        let header = SliceHeader {
+        let header = self.stats.play.into_header(SliceHeader {
             format_version: FORMAT_VERSION,
             actor_id: self.id,
             incarnation: self.incarnation,
             policy_version: self.weights_state.policy_version.unwrap_or(0),
             contribution: self.stats.contributions,
-            env_steps: self.stats.env_steps,
-            play_steps: self.stats.play_steps,
-            play2_steps: self.stats.play2_steps,
-            distance_sum: self.stats.distance_sum,
             ..self.layout.header()
-        };
+        });
         let slices = self.history.cut_slices(self.config.slices_per_actor(), &self.layout, header, &mut self.rng);
         if slices.is_empty() {
             return Ok(true);
         }
         for slice in &slices {
-            Transport::publish_slice(&self.publisher, &self.layout, slice)?;
+            Transport::publish_slice(&self.ports.history, &self.layout, slice)?;
         }
         self.stats.contributions += 1;
-        let _ = self.notifier.notify();
+        self.ports.notify_history();
         Ok(true)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn header(learner_incarnation: u64, policy_version: u64) -> WeightsHeader {
-        WeightsHeader { format_version: FORMAT_VERSION, _pad: 0, policy_version, learner_incarnation }
-    }
-
-    /// Take `h` if the rule says so, as `take_newest_weights` does for blobs that load.
-    fn offer(state: &mut WeightsState, h: WeightsHeader) -> bool {
-        let take = state.should_take(&h);
-        if take {
-            state.taken(&h);
-        }
-        take
-    }
-
-    #[test]
-    fn weights_versions_only_move_forward_within_one_learner_incarnation() {
-        let (a, b) = (0xa11ce, 0xb0b);
-        let mut state = WeightsState::default();
-        assert!(offer(&mut state, header(a, 5)), "the first weights are taken, whatever their version");
-        assert!(!offer(&mut state, header(a, 5)), "the same version again (a history replay)");
-        assert!(!offer(&mut state, header(a, 3)), "an older version of the same learner");
-        assert!(offer(&mut state, header(a, 6)), "a newer version of the same learner");
-        assert_eq!(state.policy_version, Some(6));
-
-        // A learner resumed from a checkpoint comes back at an older version, as a new incarnation.
-        assert!(offer(&mut state, header(b, 2)), "a new learner incarnation, at an older version");
-        assert_eq!((state.policy_version, state.learner_incarnation), (Some(2), b));
-        assert!(!offer(&mut state, header(b, 1)), "an older version of the new learner");
-
-        // A refused blob (it did not load) is never recorded: its high version blocks nothing.
-        assert!(state.should_take(&header(b, 1_000_000)));
-        assert!(offer(&mut state, header(b, 3)), "the next good version after a refused one");
-        assert_eq!(state.policy_version, Some(3));
     }
 }

@@ -9,8 +9,8 @@
 use std::collections::VecDeque;
 
 use rand::Rng;
-use shared::wire::{HistorySlice, SliceHeader, SliceLayout, SLICE_FRAMES};
-use shared::GroundTruth;
+use protocol::wire::{HistorySlice, SliceHeader, SliceLayout, SLICE_FRAMES};
+use protocol::GroundTruth;
 
 #[derive(Debug, Clone)]
 struct Entry {
@@ -21,6 +21,16 @@ struct Entry {
     loss: Option<f32>,
     action: Option<Vec<f32>>,
     masked_action: Option<Vec<f32>>,
+}
+
+/// The newest observation in the history (`History::newest`).
+#[derive(Debug, Clone, Copy)]
+pub struct Newest<'a> {
+    pub scene_id: u64,
+    pub truth: &'a GroundTruth,
+    /// o_{t−1}'s frame, when it is of the same scene.
+    pub previous: Option<&'a [u8]>,
+    pub frame: &'a [u8],
 }
 
 /// Ring buffer of the last `capacity` steps.
@@ -76,12 +86,12 @@ impl History {
         last.masked_action = Some(masked_action.to_vec());
     }
 
-    /// The newest observation o_t as (step, scene id, ground truth, frame), with the frame of
-    /// o_{t−1} when it is of the same scene — what the live page shows of the state acted in.
-    pub fn newest(&self) -> Option<(u64, u64, &GroundTruth, Option<&[u8]>, &[u8])> {
+    /// The newest observation o_t, with the frame of o_{t−1} when it is of the same scene — what
+    /// the live page shows of the state acted in.
+    pub fn newest(&self) -> Option<Newest<'_>> {
         let last = self.entries.back()?;
         let previous = self.entries.len().checked_sub(2).map(|i| &self.entries[i]).filter(|e| e.scene_id == last.scene_id);
-        Some((last.step, last.scene_id, &last.truth, previous.map(|e| e.frame.as_slice()), &last.frame))
+        Some(Newest { scene_id: last.scene_id, truth: &last.truth, previous: previous.map(|e| e.frame.as_slice()), frame: &last.frame })
     }
 
     /// Ring positions i (entry index) that can serve as anchor t.

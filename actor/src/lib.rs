@@ -9,7 +9,7 @@ pub mod render;
 pub mod stages;
 pub mod tools;
 
-use shared::ConfigArgs;
+use protocol::ConfigArgs;
 
 /// Options of `actor run`.
 #[derive(Debug, Clone, clap::Args)]
@@ -28,7 +28,7 @@ pub struct RunArgs {
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let config = args.config.load()?;
     if args.id as usize >= config.transport.max_actors {
-        return Err(shared::ConfigError::Invalid {
+        return Err(protocol::ConfigError::Invalid {
             field: "--id".into(),
             rule: format!("must be below transport.max_actors ({}), got {}", config.transport.max_actors, args.id),
         }
@@ -39,7 +39,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let mut actor = actor_loop::ActorLoop::new(config, args.id)?;
     actor.run(args.max_steps)?;
     tracing::info!(
-        id = args.id, env_steps = actor.stats.env_steps, contributions = actor.stats.contributions,
+        id = args.id, env_steps = actor.stats.play.env_steps, contributions = actor.stats.contributions,
         weights_refused = actor.weights_refused(), "actor stopped"
     );
     Ok(())
@@ -48,11 +48,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 /// Yield the cores to the learner, the serial stage, and take longer turns (`policy.nice` and
 /// `policy.slice_ms` say why and what each measured). A failure only costs speed, so it is logged,
 /// not fatal.
-fn ask_scheduler(policy: &shared::config::PolicyConfig) {
-    if let Err(e) = shared::sched::lower_priority(policy.nice) {
+fn ask_scheduler(policy: &protocol::config::PolicyConfig) {
+    if let Err(e) = protocol::sched::lower_priority(policy.nice) {
         tracing::warn!(increment = policy.nice, "could not lower this actor's priority: {e}");
     }
-    if let Err(e) = shared::sched::set_slice_ms(policy.slice_ms) {
+    if let Err(e) = protocol::sched::set_slice_ms(policy.slice_ms) {
         tracing::warn!(slice_ms = policy.slice_ms, "could not set this actor's time slice: {e}");
     }
 }

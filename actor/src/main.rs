@@ -31,7 +31,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    shared::logging::init();
+    protocol::logging::init();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => actor::run(&args),
@@ -42,5 +42,5 @@ fn main() -> ExitCode {
         Command::Dataset(args) => actor::dataset::dataset(&args),
         Command::Replay(args) => actor::tools::replay::replay(&args),
     };
-    shared::exit_code(result)
+    protocol::exit_code(result)
 }

@@ -10,9 +10,10 @@
 use std::collections::{HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
-use shared::model::Batch;
-use shared::wire::{HistorySlice, SliceError, SliceHeader, SliceLayout, SliceLimits, SLICE_ACTIONS, SLICE_FRAMES};
-use shared::Config;
+use model::Batch;
+use protocol::wire::credits::{self, Credit};
+use protocol::wire::{HistorySlice, PlayStats, SliceError, SliceHeader, SliceLayout, SliceLimits, SLICE_ACTIONS, SLICE_FRAMES};
+use protocol::Config;
 use tch::{Device, Tensor};
 
 /// Faster than any playroom steps (the bare 64x64 playroom renders ~9k steps/s on one core): the
@@ -34,36 +35,7 @@ struct ActorSlot {
     /// This incarnation was seen as a live process on this machine (a remote actor never is).
     local: bool,
     /// This incarnation's statistics already counted into `totals`.
-    counted: Stats,
-}
-
-/// Cumulative play statistics, as reported in slice headers.
-#[derive(Debug, Default, Clone, Copy, PartialEq)]
-pub struct Stats {
-    pub env_steps: u64,
-    pub play_steps: u64,
-    pub play2_steps: u64,
-    pub distance_sum: f64,
-}
-
-impl Stats {
-    fn from_header(h: &SliceHeader) -> Self {
-        Stats { env_steps: h.env_steps, play_steps: h.play_steps, play2_steps: h.play2_steps, distance_sum: h.distance_sum }
-    }
-    fn minus(&self, o: &Stats) -> Stats {
-        Stats {
-            env_steps: self.env_steps.saturating_sub(o.env_steps),
-            play_steps: self.play_steps.saturating_sub(o.play_steps),
-            play2_steps: self.play2_steps.saturating_sub(o.play2_steps),
-            distance_sum: (self.distance_sum - o.distance_sum).max(0.0),
-        }
-    }
-    fn add(&mut self, o: &Stats) {
-        self.env_steps = self.env_steps.saturating_add(o.env_steps);
-        self.play_steps = self.play_steps.saturating_add(o.play_steps);
-        self.play2_steps = self.play2_steps.saturating_add(o.play2_steps);
-        self.distance_sum += o.distance_sum;
-    }
+    counted: PlayStats,
 }
 
 /// Refused slices by reason, indexed like [`SliceError::REASONS`].
@@ -110,7 +82,7 @@ pub struct Batcher {
     /// Slices dropped from a full per-actor queue (oldest first).
     pub dropped: u64,
     /// Env-step statistics summed over every actor incarnation seen (monotone).
-    pub totals: Stats,
+    pub totals: PlayStats,
     /// Policy versions of the slices in the last batch, for the policy-lag metric.
     pub last_versions: Vec<u64>,
 }
@@ -129,7 +101,7 @@ impl Batcher {
             live: HashSet::new(),
             refused: Refused::default(),
             dropped: 0,
-            totals: Stats::default(),
+            totals: PlayStats::default(),
             last_versions: Vec::new(),
         }
     }
@@ -164,7 +136,7 @@ impl Batcher {
             !silent && !process_gone
         };
         let slot = &mut self.slots[id as usize];
-        let stats = Stats::from_header(header);
+        let stats = PlayStats::of_header(header);
         let joined = slot.incarnation != header.incarnation;
         if joined {
             if slot.incarnation != 0 && old_alive(slot, &self.live) {
@@ -178,7 +150,7 @@ impl Batcher {
                 incarnation: header.incarnation,
                 local: self.live.contains(&(id, header.incarnation)),
                 queue: std::mem::take(&mut slot.queue),
-                counted: if header.contribution == 0 { Stats::default() } else { stats },
+                counted: if header.contribution == 0 { PlayStats::default() } else { stats },
                 ..ActorSlot::default()
             };
         } else if let Some((last, at)) = slot.last {
@@ -232,7 +204,7 @@ impl Batcher {
     /// counts by the actor's own contribution numbers, so a contribution lost between hosts is
     /// skipped as soon as a later one is consumed, and an actor's count can never run ahead.
     pub fn credits(&self) -> Vec<u64> {
-        self.slots.iter().flat_map(|s| [s.incarnation, s.done]).collect()
+        credits::encode(self.slots.iter().map(|s| Credit { incarnation: s.incarnation, done: s.done }))
     }
 }
 
@@ -240,11 +212,11 @@ impl Batcher {
 /// contribution, and no faster than an actor can step in the time between them.
 fn check_progress(last: &SliceHeader, new: &SliceHeader, elapsed: Duration, limits: &SliceLimits) -> Result<(), SliceError> {
     let bad = |detail: &'static str| Err(SliceError::Counters { detail });
-    let (a, b) = (Stats::from_header(last), Stats::from_header(new));
+    let (a, b) = (PlayStats::of_header(last), PlayStats::of_header(new));
     if new.contribution < last.contribution {
         return bad("contribution number moved backwards");
     }
-    if b.env_steps < a.env_steps || b.play_steps < a.play_steps || b.play2_steps < a.play2_steps || b.distance_sum < a.distance_sum {
+    if b.went_back_from(&a) {
         return bad("counters moved backwards");
     }
     if new.contribution == last.contribution && b != a {

@@ -8,6 +8,7 @@ use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use protocol::wire::PlayStats;
 use serde::{Deserialize, Serialize};
 
 use crate::tfevents::crc32c;
@@ -20,16 +21,15 @@ const FORMAT: u32 = 1;
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Counters {
     pub policy_version: u64,
-    pub env_steps: u64,
-    pub play_steps: u64,
-    pub play2_steps: u64,
-    pub distance_sum: f64,
+    /// The run's play totals, written inline (`env_steps`, `play_steps`, ...) as they always were.
+    #[serde(flatten)]
+    pub play: PlayStats,
     pub slices_trained: u64,
     /// Slices refused, all reasons together.
     pub slices_refused: u64,
     pub variant: String,
     pub profile: String,
-    /// Slices refused by reason (`shared::wire::SliceError::REASONS`).
+    /// Slices refused by reason (`protocol::wire::SliceError::REASONS`).
     #[serde(default)]
     pub refused: BTreeMap<String, u64>,
     /// Slices dropped from full per-actor queues.
@@ -48,7 +48,8 @@ impl Counters {
     /// value can only come from a bug, and must not cost the checkpoint. Clamped to the finite range.
     fn finite(&self) -> Counters {
         let clamp = |v: f64| if v.is_nan() { 0.0 } else { v.clamp(f64::MIN, f64::MAX) };
-        Counters { distance_sum: clamp(self.distance_sum), wall_s: clamp(self.wall_s), ..self.clone() }
+        let play = PlayStats { distance_sum: clamp(self.play.distance_sum), ..self.play };
+        Counters { play, wall_s: clamp(self.wall_s), ..self.clone() }
     }
 }
 
@@ -167,7 +168,7 @@ mod tests {
     use super::*;
 
     fn counters(v: u64) -> Counters {
-        Counters { policy_version: v, env_steps: 48 * v, variant: "ID-SP".into(), ..Counters::default() }
+        Counters { policy_version: v, play: PlayStats { env_steps: 48 * v, ..Default::default() }, variant: "ID-SP".into(), ..Counters::default() }
     }
 
     #[test]
@@ -213,10 +214,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let extreme = Counters {
             policy_version: u64::MAX,
-            env_steps: u64::MAX,
-            play_steps: u64::MAX,
-            play2_steps: u64::MAX,
-            distance_sum: f64::MAX,
+            play: PlayStats { env_steps: u64::MAX, play_steps: u64::MAX, play2_steps: u64::MAX, distance_sum: f64::MAX },
             slices_trained: u64::MAX,
             slices_refused: u64::MAX,
             refused: BTreeMap::from([("counters".to_string(), u64::MAX)]),
@@ -228,9 +226,10 @@ mod tests {
         let path = save(dir.path(), &extreme, b"s", 0).unwrap();
         assert_eq!(load(&path).unwrap().0, extreme);
         // Non-finite values (the sum of two slices' distances overflowed, once) are clamped.
-        let inf = Counters { policy_version: 2, distance_sum: f64::INFINITY, wall_s: f64::NAN, ..counters(2) };
+        let play = PlayStats { distance_sum: f64::INFINITY, ..Default::default() };
+        let inf = Counters { policy_version: 2, play, wall_s: f64::NAN, ..counters(2) };
         let (back, _) = load(&save(dir.path(), &inf, b"s", 0).unwrap()).unwrap();
-        assert_eq!((back.distance_sum, back.wall_s), (f64::MAX, 0.0));
+        assert_eq!((back.play.distance_sum, back.wall_s), (f64::MAX, 0.0));
     }
 
     #[test]

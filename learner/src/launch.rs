@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use shared::Config;
+use protocol::Config;
 use tokio::signal::unix::{signal, SignalKind};
 
 use crate::run_dir::{self, RunDirError, Start};
@@ -34,7 +34,7 @@ pub fn launch(args: &LaunchArgs) -> Result<()> {
     if let Some((role, endpoints)) = &host.bridge {
         let mut opened = config.clone();
         if *role == "learner" { opened.network.listen = endpoints.clone() } else { opened.network.connect = endpoints.clone() }
-        shared::config::validate(&opened)?;
+        protocol::config::validate(&opened)?;
     }
     let run_dir = args.run_dir.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/{}-{}", config.profile, config.model.variant.name().to_lowercase()))
@@ -55,9 +55,9 @@ pub fn launch(args: &LaunchArgs) -> Result<()> {
     };
     // current_thread on the main thread, and it must stay so: children get their parent-death signal
     // when the thread that spawned them exits (process.rs), and the main thread lives as long as we do.
-    // Before tokio's handlers: iceoryx2's one-time set-up (which shared::termination runs first)
+    // Before tokio's handlers: iceoryx2's one-time set-up (which protocol::termination runs first)
     // would otherwise replace them when clean_shared_memory opens a node at the end.
-    shared::termination::install().context("installing the SIGINT/SIGTERM handlers")?;
+    protocol::termination::install().context("installing the SIGINT/SIGTERM handlers")?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(supervise(&config, &run_dir, &resolved, &logs, &plan))
 }
@@ -141,7 +141,7 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     let tty = std::io::stderr().is_terminal();
     // On a terminal a run with a target of updates gets a bar with the time left (a campaign's runs).
-    let bar = config.training.max_updates.filter(|_| tty && learner.is_some()).map(|u| shared::progress::Progress::new("training", u, "updates"));
+    let bar = config.training.max_updates.filter(|_| tty && learner.is_some()).map(|u| protocol::progress::Progress::new("training", u, "updates"));
     let mut last_plain = Instant::now();
     let outcome: Result<()> = 'run: loop {
         tokio::select! {
@@ -330,7 +330,7 @@ async fn stop_within(procs: &mut [Proc], grace: Duration) {
 
 /// Remove the resources of any of our processes that died without cleaning up (kill -9).
 fn clean_shared_memory(config: &Config) {
-    match shared::transport::Transport::open(config, "launcher") {
+    match protocol::transport::Transport::open(config, "launcher") {
         Ok(t) => {
             let cleaned = t.cleanup_dead_nodes();
             if cleaned > 0 {
@@ -339,5 +339,5 @@ fn clean_shared_memory(config: &Config) {
         }
         Err(e) => tracing::warn!("could not check for stale iceoryx2 resources: {e}"),
     }
-    shared::transport::remove_idle_global_segment();
+    protocol::transport::remove_idle_global_segment();
 }

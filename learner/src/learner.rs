@@ -17,20 +17,19 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use rand::RngCore;
-use shared::model::{SkippedUpdate, Trainer, TrainLosses};
-use shared::transport::{HistorySubscriber, ProgressPublisher, Svc, Transport, WeightsPublisher};
-use shared::wire::{SliceError, SliceLayout};
-use shared::Config;
+use model::{SkippedUpdate, Trainer, TrainLosses};
+use protocol::transport::{LearnerPorts, Svc, Transport};
+use protocol::wire::{PlayStats, SliceError, SliceLayout};
+use protocol::Config;
 
-use crate::batcher::{to_batch, Accepted, Batcher, Refused, Stats};
-use crate::calibrate::LossLog;
+use crate::batcher::{to_batch, Accepted, Batcher, Refused};
+use crate::evaluation::calibrate::LossLog;
 use crate::checkpoint::{self, Counters};
 use crate::metrics::{Metrics, Row};
-use crate::validation::{self, Validator};
+use crate::evaluation::validation::{self, Validator};
 
 /// Models, optimiser and counters: what a checkpoint holds.
 pub struct LearnerState {
@@ -45,18 +44,11 @@ pub enum Stop {
     Signal,
 }
 
-struct Ports {
-    subscriber: HistorySubscriber,
-    weights: WeightsPublisher,
-    progress: ProgressPublisher,
-    progress_notifier: Notifier<Svc>,
-}
-
 pub struct Learner {
     config: Config,
     run_dir: PathBuf,
     transport: Transport,
-    ports: Ports,
+    ports: LearnerPorts,
     pub state: LearnerState,
     batcher: Batcher,
     metrics: Metrics,
@@ -65,7 +57,7 @@ pub struct Learner {
     started: Instant,
     /// Seconds trained before this process started (from the checkpoint), so wall_s continues.
     wall_before: f64,
-    last_row: (Instant, u64, Stats),
+    last_row: (Instant, u64, PlayStats),
     /// The last row written, to supersede it when counts move after the last update.
     last_logged: Option<Row>,
     last_checkpoint: Instant,
@@ -122,12 +114,12 @@ impl Learner {
     /// Build the learner; with `resume`, continue from the newest checkpoint in the run directory
     /// that loads.
     pub fn new(config: Config, run_dir: PathBuf, resume: bool) -> Result<Learner> {
-        shared::model::init_torch(config.training.threads);
-        if let Err(e) = shared::sched::set_slice_ms(config.training.slice_ms) {
+        model::init_torch(config.training.threads);
+        if let Err(e) = protocol::sched::set_slice_ms(config.training.slice_ms) {
             tracing::warn!(slice_ms = config.training.slice_ms, "could not set the learner's time slice: {e}");
         }
         tch::manual_seed(config.training.seed as i64);
-        let device = shared::model::device(&config.training.device);
+        let device = model::device(&config.training.device);
         let mut trainer = Trainer::new(&config, device);
         let mut counters = Counters {
             variant: config.model.variant.to_string(),
@@ -139,12 +131,7 @@ impl Learner {
         }
         let transport = Transport::open(&config, "learner").context("opening iceoryx2 services")?;
         let weights_len = trainer.models.weights_to_bytes().len();
-        let ports = Ports {
-            subscriber: transport.history_subscriber()?,
-            weights: transport.weights_publisher(weights_len)?,
-            progress: transport.progress_publisher()?,
-            progress_notifier: transport.progress_notifier()?,
-        };
+        let ports = LearnerPorts::open(&transport, weights_len)?;
         let layout = SliceLayout::new(&config);
         let batcher = Batcher::new(&config);
         // The updates past the checkpoint are trained again: their rows go.
@@ -155,12 +142,7 @@ impl Learner {
         let validator = Validator::load_or_warn(std::path::Path::new(&config.evaluation.dataset_dir), &run_dir);
         let loss_log = config.evaluation.record_losses.then(|| LossLog::open(&run_dir)).transpose().context("opening losses.csv")?;
         let now = Instant::now();
-        let totals = Stats {
-            env_steps: counters.env_steps,
-            play_steps: counters.play_steps,
-            play2_steps: counters.play2_steps,
-            distance_sum: counters.distance_sum,
-        };
+        let totals = counters.play;
         let refused_before = Refused(std::array::from_fn(|i| counters.refused.get(SliceError::REASONS[i]).copied().unwrap_or(0)));
         let refused_unattributed = counters.slices_refused.saturating_sub(refused_before.total());
         let dropped_before = counters.slices_dropped;
@@ -202,7 +184,7 @@ impl Learner {
         self.publish_progress()?;
         // The listener lives here, not in self: the WaitSet borrows it for the whole loop.
         let listener: Listener<Svc> = self.transport.history_listener()?;
-        // Termination is shared::termination's to judge (a signal's EINTR only wakes the loop).
+        // Termination is protocol::termination's to judge (a signal's EINTR only wakes the loop).
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
@@ -264,7 +246,7 @@ impl Learner {
 
     /// Move every received slice into the batcher (or refuse it).
     fn receive(&mut self) -> Result<()> {
-        while let Some(sample) = self.ports.subscriber.receive().context("receiving slices")? {
+        while let Some(sample) = self.ports.history.receive().context("receiving slices")? {
             let header = sample.user_header();
             match self.batcher.accept(header, sample.payload()) {
                 Ok(accepted) => {
@@ -309,17 +291,17 @@ impl Learner {
             c.policy_version += 1;
             c.slices_trained = c.slices_trained.saturating_add(slices.len() as u64);
             let version = c.policy_version;
-            if version % self.config.training.broadcast_every == 0 {
+            if version.is_multiple_of(self.config.training.broadcast_every) {
                 self.broadcast()?;
             }
             self.publish_progress()?;
             self.log(&losses)?;
-            if let Some(validator) = self.validator.as_ref().filter(|_| version % self.config.evaluation.validate_every == 0) {
+            if let Some(validator) = self.validator.as_ref().filter(|_| version.is_multiple_of(self.config.evaluation.validate_every)) {
                 validator.run(&self.state.trainer.models, version, Some(&mut self.metrics))?;
             }
             let seconds = self.config.training.checkpoint_seconds;
             let due_by_time = seconds > 0 && self.last_checkpoint.elapsed() >= Duration::from_secs(seconds);
-            if version % self.config.training.checkpoint_every == 0 || due_by_time {
+            if version.is_multiple_of(self.config.training.checkpoint_every) || due_by_time {
                 self.checkpoint()?;
             }
             if self.config.training.max_updates.is_some_and(|m| version >= m) {
@@ -362,7 +344,7 @@ impl Learner {
         let credits = self.batcher.credits();
         Transport::publish_progress(&self.ports.progress, self.policy_version(), self.incarnation, &credits)
             .context("publishing progress")?;
-        let _ = self.ports.progress_notifier.notify();
+        self.ports.notify_progress();
         Ok(())
     }
 
@@ -372,8 +354,7 @@ impl Learner {
         let refused = self.refused_before.plus(&self.batcher.refused);
         let wall_s = self.wall_s();
         let c = &mut self.state.counters;
-        (c.env_steps, c.play_steps, c.play2_steps, c.distance_sum) =
-            (totals.env_steps, totals.play_steps, totals.play2_steps, totals.distance_sum);
+        c.play = totals;
         c.slices_refused = self.refused_unattributed.saturating_add(refused.total());
         c.refused = refused.by_reason().map(|(r, n)| (r.to_string(), n)).collect();
         c.slices_dropped = self.dropped_before.saturating_add(self.batcher.dropped);

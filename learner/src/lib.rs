@@ -3,24 +3,19 @@
 
 pub mod atomic;
 pub mod batcher;
-pub mod calibrate;
 pub mod campaign;
 pub mod checkpoint;
-pub mod export;
+pub mod evaluation;
 pub mod launch;
 pub mod learner;
 pub mod metrics;
-pub mod plot;
-pub mod probe;
-pub mod report;
 pub mod run_dir;
 pub mod tfevents;
-pub mod validation;
 pub mod watch;
 
 use std::path::PathBuf;
 
-use shared::ConfigArgs;
+use protocol::ConfigArgs;
 
 /// Options of `learner run`.
 #[derive(Debug, Clone, clap::Args)]
@@ -59,9 +54,9 @@ pub struct EvalArgs {
 
 impl EvalArgs {
     /// The config to evaluate with: --config or the run's resolved config, with --set applied.
-    pub fn load_config(&self) -> Result<shared::Config, shared::ConfigError> {
+    pub fn load_config(&self) -> Result<protocol::Config, protocol::ConfigError> {
         let path = self.config.clone().unwrap_or_else(|| self.run_dir.join("config.toml"));
-        shared::Config::load(&path, &self.sets)
+        protocol::Config::load(&path, &self.sets)
     }
 }
 

@@ -19,17 +19,17 @@ enum Command {
     /// Start a learner and N actors as processes, supervise them, stop them cleanly (what launch.sh runs).
     Launch(learner::launch::LaunchArgs),
     /// Fit elastic-net transfer probes on every encoder layer; write probe.json.
-    Probe(learner::probe::ProbeArgs),
+    Probe(learner::evaluation::probe::ProbeArgs),
     /// Draw training curves of one or more runs as PNGs.
-    Plot(learner::plot::PlotArgs),
+    Plot(learner::evaluation::plot::PlotArgs),
     /// Propose loss bins C from a short ID-RP run's recorded losses.
-    Calibrate(learner::calibrate::CalibrateArgs),
+    Calibrate(learner::evaluation::calibrate::CalibrateArgs),
     /// Evaluate checkpoints on the ID validation sets; append to DIR/validation.csv.
-    Validate(learner::validation::ValidateArgs),
+    Validate(learner::evaluation::validation::ValidateArgs),
     /// Write Table 1 (ours beside the paper's) as report.md and report.json from run directories.
-    Report(learner::report::ReportArgs),
+    Report(learner::evaluation::report::ReportArgs),
     /// Write a checkpoint's weights as plain safetensors (for `actor selfpred` and PyTorch).
-    Export(learner::export::ExportArgs),
+    Export(learner::evaluation::export::ExportArgs),
     /// Train every run of a plan file to its updates, resuming, evaluate, rebuild the report.
     Campaign(learner::campaign::CampaignArgs),
     /// Serve the live page of a run: its actors, the self-model's maps, the curves (launch starts it).
@@ -40,23 +40,23 @@ fn main() -> ExitCode {
     // First, so every file and directory of a run — and of the processes `launch` starts, which
     // inherit it — is created under it.
     if let Err(e) = owner_only_files() {
-        return shared::exit_code(Err(e));
+        return protocol::exit_code(Err(e));
     }
-    shared::logging::init();
+    protocol::logging::init();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => learner::run(&args).map(|_| ()),
         Command::Launch(args) => learner::launch::launch(&args),
-        Command::Probe(args) => learner::probe::probe(&args).map(|_| ()),
-        Command::Plot(args) => learner::plot::plot(&args).map(|_| ()),
-        Command::Export(args) => learner::export::export(&args).map(|_| ()),
-        Command::Calibrate(args) => learner::calibrate::calibrate(&args).map(|_| ()),
-        Command::Validate(args) => learner::validation::validate(&args).map(|_| ()),
-        Command::Report(args) => learner::report::report(&args),
+        Command::Probe(args) => learner::evaluation::probe::probe(&args).map(|_| ()),
+        Command::Plot(args) => learner::evaluation::plot::plot(&args).map(|_| ()),
+        Command::Export(args) => learner::evaluation::export::export(&args).map(|_| ()),
+        Command::Calibrate(args) => learner::evaluation::calibrate::calibrate(&args).map(|_| ()),
+        Command::Validate(args) => learner::evaluation::validation::validate(&args).map(|_| ()),
+        Command::Report(args) => learner::evaluation::report::report(&args),
         Command::Campaign(args) => learner::campaign::campaign(&args),
         Command::Watch(args) => learner::watch::watch(&args),
     };
-    shared::exit_code(result)
+    protocol::exit_code(result)
 }
 
 /// Run files (configs, checkpoints, metrics, logs) are the user's alone: umask 077 makes files 0600
@@ -67,9 +67,9 @@ fn owner_only_files() -> anyhow::Result<()> {
         Err(std::env::VarError::NotPresent) => 0o077,
         Ok(v) => match u32::from_str_radix(v.trim(), 8) {
             Ok(m) if m <= 0o777 => m,
-            _ => return Err(shared::UsageError(format!("PLAYROOM_UMASK must be an octal mask such as 022 or 077, got '{v}'")).into()),
+            _ => return Err(protocol::UsageError(format!("PLAYROOM_UMASK must be an octal mask such as 022 or 077, got '{v}'")).into()),
         },
-        Err(e) => return Err(shared::UsageError(format!("PLAYROOM_UMASK: {e}")).into()),
+        Err(e) => return Err(protocol::UsageError(format!("PLAYROOM_UMASK: {e}")).into()),
     };
     // SAFETY: umask(2) only sets this process's file-mode creation mask; it cannot fail.
     unsafe {

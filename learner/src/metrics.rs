@@ -11,7 +11,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
-use shared::wire::SliceError;
+use protocol::wire::SliceError;
 
 use crate::tfevents::EventWriter;
 

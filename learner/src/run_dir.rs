@@ -12,7 +12,7 @@ use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;
 
-use shared::Config;
+use protocol::Config;
 
 use crate::checkpoint;
 
@@ -111,11 +111,11 @@ fn lines(differences: &[Difference]) -> String {
 }
 
 impl RunDirError {
-    /// For a binary: refusals exit with 2 like a bad flag (see `shared::exit_code`); failures to
+    /// For a binary: refusals exit with 2 like a bad flag (see `protocol::exit_code`); failures to
     /// read or move a directory with 1.
     pub fn into_anyhow(self) -> anyhow::Error {
         match self {
-            RunDirError::HoldsRun { .. } | RunDirError::ConfigDiffers { .. } => shared::UsageError(self.to_string()).into(),
+            RunDirError::HoldsRun { .. } | RunDirError::ConfigDiffers { .. } => protocol::UsageError(self.to_string()).into(),
             other => other.into(),
         }
     }
@@ -350,7 +350,7 @@ mod tests {
         let err = prepare(dir.path(), &smoke(&["model.variant=ID-RP"]), Start::Resume).unwrap_err();
         assert!(matches!(&err, RunDirError::ConfigDiffers { differences, .. } if differences.len() == 1), "{err}");
         assert!(err.to_string().contains("\n  model.variant: \"ID-SP\" -> \"ID-RP\"\n"), "{err}");
-        assert!(err.into_anyhow().chain().any(|e| e.is::<shared::UsageError>()), "a refusal exits with 2");
+        assert!(err.into_anyhow().chain().any(|e| e.is::<protocol::UsageError>()), "a refusal exits with 2");
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Shared by every crate that links tch (their Cargo.toml says `build = "../shared/build.rs"`).
+//! Shared by every crate that links tch (their Cargo.toml says `build = "../shared/model/build.rs"`).
 //! Give the binaries (and test binaries) of the crate an rpath to libtorch, so they run without
 //! LD_LIBRARY_PATH. torch-sys only prints the library directory to direct dependents
 //! (`links = "tch"`), which is why every crate linking tch names torch-sys itself.

@@ -19,8 +19,8 @@ const LONG: std::time::Duration = std::time::Duration::from_secs(180);
 
 /// The config of a smoke run started by `launch(.., prefix, &[])`, to open its services as one
 /// more process.
-fn run_config(prefix: &str) -> shared::Config {
-    shared::Config::load(&smoke_config(), &[format!("transport.service_prefix=\"{prefix}\"")]).unwrap()
+fn run_config(prefix: &str) -> protocol::Config {
+    protocol::Config::load(&smoke_config(), &[format!("transport.service_prefix=\"{prefix}\"")]).unwrap()
 }
 
 /// A `learner launch` that is stopped (SIGTERM, then SIGKILL after 60 s) when the test ends, passed

@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use shared::transport::Transport;
+use protocol::transport::Transport;
 
 use super::{assert_no_crash, child_pids, run_config, Launched, LONG};
 use crate::util::*;

@@ -6,9 +6,9 @@
 
 use std::time::Duration;
 
-use shared::transport::{HistoryPublisher, Transport};
-use shared::wire::{HistorySlice, SliceHeader, SliceLayout};
-use shared::{Config, GroundTruth};
+use protocol::transport::{HistoryPublisher, Transport};
+use protocol::wire::{HistorySlice, SliceHeader, SliceLayout};
+use protocol::{Config, GroundTruth};
 
 use super::{assert_no_crash, child_pids, run_config, LONG};
 use crate::util::*;

@@ -5,8 +5,8 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use shared::model::Models;
-use shared::transport::Transport;
+use model::Models;
+use protocol::transport::Transport;
 use tch::Device;
 
 use super::{assert_no_crash, child_pids, run_config, Launched, LONG};
@@ -116,6 +116,6 @@ fn bad_weight_blobs_are_refused_by_every_actor_and_the_run_goes_on() {
         assert_eq!(stopped.len(), 1, "actor-{k} stopped once:\n{}", log(&run, &format!("actor-{k}")));
         assert_eq!(field(&stopped[0], "weights_refused"), 3, "actor-{k} refused every bad blob");
     }
-    let left = shared::transport::leftovers(prefix);
+    let left = protocol::transport::leftovers(prefix);
     assert!(left.is_empty(), "iceoryx2 resources of the run remain: {left:?}");
 }

@@ -3,8 +3,8 @@
 //! tell the candidates apart where an object is in view (σ's spread, and how many candidates
 //! π ∝ exp(β σ) effectively chose among), or has it gone flat there (issue 15, item 6)?
 
-use shared::model::Decision;
-use shared::GroundTruth;
+use model::Decision;
+use protocol::GroundTruth;
 
 /// Where a decision was made, from the ground truth of o_t.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -3,9 +3,9 @@
 //! that cannot be sent is dropped and counted, never a reason to stop acting, and none is made
 //! when the run has no page (`watch.enabled = false`).
 
-use shared::transport::{PreviewPublisher, PreviewView, Transport};
-use shared::wire::{Preview, PreviewHeader, PreviewLayout};
-use shared::Config;
+use protocol::transport::{PreviewPublisher, PreviewView, Transport};
+use protocol::wire::{Preview, PreviewHeader, PreviewLayout};
+use protocol::Config;
 
 pub struct Previews {
     publisher: Option<PreviewPublisher>,
@@ -27,7 +27,7 @@ impl Previews {
 
     /// Whether env step `step` gets a preview.
     pub fn due(&self, step: u64) -> bool {
-        self.publisher.is_some() && step % self.every == 0
+        self.publisher.is_some() && step.is_multiple_of(self.every)
     }
 
     /// Send one preview of step `step` (σ of the chosen action, None when the policy acted at random).

@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use shared::model::{Encoding, Models};
+use model::{Encoding, Models};
 
 /// At most three encodings and two (raw, masked) actions, all of one scene.
 #[derive(Debug, Default)]

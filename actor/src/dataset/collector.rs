@@ -1,7 +1,7 @@
 //! What one shape's playroom still owes each set, and the examples it has given so far.
 
-use shared::config::EvaluationConfig;
-use shared::dataset::SPLITS;
+use protocol::config::EvaluationConfig;
+use protocol::dataset::SPLITS;
 
 use super::window::{Frame, IdExample};
 

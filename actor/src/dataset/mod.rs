@@ -30,14 +30,14 @@
 //!
 //! # Format
 //!
-//! `manifest.json` ([`shared::dataset::Manifest`]: profile, image size, action_dim, count, seed,
+//! `manifest.json` ([`protocol::dataset::Manifest`]: profile, image size, action_dim, count, seed,
 //! split sizes, what each file holds) and raw little-endian arrays without headers:
 //! `frames.u8` [N,F,H,W,3] (F = 3 for ID sets, 1 for transfer sets), `actions.f32` and
-//! `masked_actions.f32` [N,2,A] (ID sets), `truth.pod` [N,F] of `shared::GroundTruth` as its
+//! `masked_actions.f32` [N,2,A] (ID sets), `truth.pod` [N,F] of `protocol::GroundTruth` as its
 //! `#[repr(C)]` bytes, `scenes.u64` [N,F], and the labels `labels.u32` [N] (presence,
 //! recognition) or `labels.f32` [N,2] (localisation). Transfer sets keep the arrays in one
-//! subdirectory per split. Readers: [`shared::dataset::IdSet::load`],
-//! [`shared::dataset::TransferSet::load`]. See also docs/datasets.md.
+//! subdirectory per split. Readers: [`protocol::dataset::IdSet::load`],
+//! [`protocol::dataset::TransferSet::load`]. See also docs/datasets.md.
 
 mod collector;
 mod rollout;
@@ -51,7 +51,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use shared::{Config, ConfigArgs};
+use protocol::{Config, ConfigArgs};
 
 pub use collector::{Collected, Collector};
 pub use rollout::Rollout;
@@ -86,7 +86,7 @@ pub fn dataset(args: &DatasetArgs) -> anyhow::Result<()> {
 pub fn generate(config: &Config, out: &Path, threads: usize) -> anyhow::Result<()> {
     let threads = threads.clamp(1, N_SHAPES);
     let owed: usize = (0..N_SHAPES).map(|s| Collector::new(&config.evaluation, s).remaining()).sum();
-    let progress = shared::progress::Progress::new("datasets", owed as u64, "examples");
+    let progress = protocol::progress::Progress::new("datasets", owed as u64, "examples");
     let shapes: Vec<Collected> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..threads)
             .map(|w| {
@@ -113,7 +113,7 @@ fn shape_seed(seed: u64, shape: usize) -> u64 {
 }
 
 /// Run shape `shape`'s playroom until it has given every set its share.
-fn collect_shape(config: &Config, shape: usize, progress: &shared::progress::Progress) -> anyhow::Result<Collected> {
+fn collect_shape(config: &Config, shape: usize, progress: &protocol::progress::Progress) -> anyhow::Result<Collected> {
     let mut cfg = config.playroom.clone();
     cfg.n_objects = 1;
     let e = &config.evaluation;

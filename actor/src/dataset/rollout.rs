@@ -3,7 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use shared::config::PlayroomConfig;
+use protocol::config::PlayroomConfig;
 
 use super::window::{Acted, Frame};
 use crate::playroom::{Playroom, PlayroomError};

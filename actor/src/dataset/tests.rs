@@ -4,8 +4,8 @@
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use shared::dataset::{IdSet, Labels, SPLITS, SetKind, TransferSet};
-use shared::{Config, GroundTruth};
+use protocol::dataset::{IdSet, Labels, SPLITS, SetKind, TransferSet};
+use protocol::{Config, GroundTruth};
 
 use super::window::{Acted, Frame, Window};
 use crate::playroom::N_SHAPES;
@@ -116,7 +116,7 @@ fn the_same_seed_gives_the_same_bytes_and_another_seed_does_not() {
     super::generate(&config, b.path(), 2).unwrap();
     super::generate(&smoke(8), c.path(), 2).unwrap();
     let (fa, fb, fc) = (all_bytes(a.path()), all_bytes(b.path()), all_bytes(c.path()));
-    assert_eq!(fa.len(), 5 * 1 + 2 * 5 + 3 * 3 * 4, "every set's manifest and arrays are written");
+    assert_eq!(fa.len(), 5 + 2 * 5 + 3 * 3 * 4, "every set's manifest and arrays are written");
     for ((na, ba), (nb, bb)) in fa.iter().zip(&fb) {
         assert_eq!(na, nb);
         assert!(ba == bb, "{na} differs between two runs with the same seed");

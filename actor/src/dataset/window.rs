@@ -2,7 +2,7 @@
 
 use std::collections::VecDeque;
 
-use shared::GroundTruth;
+use protocol::GroundTruth;
 
 /// One rendered frame with what is true of it.
 #[derive(Debug, Clone, PartialEq)]

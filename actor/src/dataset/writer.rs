@@ -7,8 +7,8 @@ use std::path::Path;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use shared::Config;
-use shared::dataset::{self, DatasetError, IdSet, Labels, Manifest, SPLITS, SetKind, TransferSet, TransferSplit};
+use protocol::Config;
+use protocol::dataset::{self, DatasetError, IdSet, Labels, Manifest, SPLITS, SetKind, TransferSet, TransferSplit};
 
 use super::collector::{Collected, presence_halves, shape_share, split_sizes};
 use super::window::{Frame, IdExample};
@@ -25,7 +25,7 @@ fn manifest(config: &Config, kind: SetKind, count: usize, splits: Vec<(String, u
     let f = kind.frames_per_example();
     let mut files = BTreeMap::from([
         (dataset::FRAMES.to_string(), format!("u8 [N,{f},H,W,3]: RGB frames, row-major, top row first")),
-        (dataset::TRUTH.to_string(), format!("shared::GroundTruth [N,{f}] (#[repr(C)], little-endian): ground truth per frame")),
+        (dataset::TRUTH.to_string(), format!("protocol::GroundTruth [N,{f}] (#[repr(C)], little-endian): ground truth per frame")),
         (dataset::SCENES.to_string(), format!("u64 [N,{f}]: scene id per frame; (shape, scene) names one scene")),
     ]);
     let frames_where = if kind.is_id() { "" } else { "<split>/" };

@@ -2,7 +2,7 @@
 //! forward/backward and turns, so it never tips; its pose is three numbers.
 
 use rapier3d::glamx::Vec3;
-use shared::config::PlayroomConfig;
+use protocol::config::PlayroomConfig;
 
 /// Pose of the agent on the floor.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,8 +5,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Mat4, Vec3};
 use rapier3d::math::Pose;
-use shared::config::PlayroomConfig;
-use shared::{GroundTruth, MAX_OBJECTS, ObjectTruth};
+use protocol::config::PlayroomConfig;
+use protocol::{GroundTruth, MAX_OBJECTS, ObjectTruth};
 
 use super::action::{self, EGO, PER_SLOT};
 use super::agent::{Agent, Move};

@@ -3,7 +3,7 @@
 //! draw and the actions (rapier is deterministic for one insertion order and step sequence).
 
 use rapier3d::prelude::*;
-use shared::config::PlayroomConfig;
+use protocol::config::PlayroomConfig;
 
 use super::PlayroomError;
 use super::shapes::ShapeMesh;

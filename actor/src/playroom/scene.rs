@@ -7,7 +7,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Quat, Vec3};
 use rapier3d::math::Pose;
-use shared::config::PlayroomConfig;
+use protocol::config::PlayroomConfig;
 
 use super::agent::Agent;
 use super::shapes::{N_SHAPES, ShapeMesh};

@@ -5,7 +5,7 @@
 use rapier3d::glamx::Vec3;
 
 /// Shape names, indexed by shape id (owned by the ground truth, whose `shape_id` they name).
-pub use shared::ground_truth::SHAPE_NAMES;
+pub use protocol::ground_truth::SHAPE_NAMES;
 
 /// Number of shapes.
 pub const N_SHAPES: usize = SHAPE_NAMES.len();

@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Quat, Vec3};
 use rapier3d::math::Pose;
-use shared::config::PlayroomConfig;
+use protocol::config::PlayroomConfig;
 
 use super::{Playroom, SHAPE_NAMES, ShapeMesh};
 
@@ -17,7 +17,7 @@ const CUBE: usize = 4;
 
 fn smoke() -> PlayroomConfig {
     let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-    shared::Config::load(path, &[]).expect("smoke profile loads").playroom
+    protocol::Config::load(path, &[]).expect("smoke profile loads").playroom
 }
 
 fn playroom(cfg: &PlayroomConfig, seed: u64, shape: Option<usize>) -> Playroom {

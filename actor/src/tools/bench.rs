@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use shared::ConfigArgs;
+use protocol::ConfigArgs;
 
 use super::step_bench;
 use crate::playroom::Playroom;

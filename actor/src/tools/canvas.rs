@@ -8,8 +8,8 @@ use anyhow::Result;
 use plotters::backend::BitMapBackend;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use shared::config::PlayroomConfig;
-use shared::{GroundTruth, SHAPE_NAMES};
+use protocol::config::PlayroomConfig;
+use protocol::{GroundTruth, SHAPE_NAMES};
 
 /// The font family registered for these drawings.
 pub const FONT: &str = "sans-serif";
@@ -24,7 +24,7 @@ pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
 /// Register the font once per process.
 pub fn register_font() -> Result<()> {
-    shared::font::register_with_plotters(FONT).map_err(anyhow::Error::msg)
+    protocol::font::register_with_plotters(FONT).map_err(anyhow::Error::msg)
 }
 
 /// A drawing error as anyhow (plotters' error types are generic over the backend).

@@ -11,11 +11,11 @@ pub mod step_bench;
 
 /// A trained agent's models, for the tools that act with one (`selfpred`, `replay`): one libtorch
 /// thread, tch seeded with `seed` (the policy's draws), the weights loaded all or nothing.
-pub fn trained_models(config: &shared::Config, weights: &std::path::Path, seed: u64) -> anyhow::Result<shared::model::Models> {
+pub fn trained_models(config: &protocol::Config, weights: &std::path::Path, seed: u64) -> anyhow::Result<model::Models> {
     use anyhow::Context;
-    shared::model::init_torch(1);
+    model::init_torch(1);
     tch::manual_seed(seed as i64);
-    let mut models = shared::model::Models::new(config, tch::Device::Cpu);
+    let mut models = model::Models::new(config, tch::Device::Cpu);
     let bytes = std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
     models.load_weights(&bytes).with_context(|| format!("loading {}", weights.display()))?;
     Ok(models)

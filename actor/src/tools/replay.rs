@@ -10,8 +10,8 @@ use anyhow::{Context, Result};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbImage};
 use plotters::prelude::*;
-use shared::model::{Encoding, Policy};
-use shared::ConfigArgs;
+use model::{Encoding, Policy};
+use protocol::ConfigArgs;
 use tch::Tensor;
 
 use super::canvas::{self, PlanView};
@@ -118,8 +118,8 @@ pub fn replay(args: &ReplayArgs) -> Result<()> {
 /// One frame of the video: camera | plan, caption below.
 fn compose(
     playroom: &Playroom,
-    room: &shared::config::PlayroomConfig,
-    truth: &shared::GroundTruth,
+    room: &protocol::config::PlayroomConfig,
+    truth: &protocol::GroundTruth,
     trail: &[[f32; 2]],
     (width, height, side, scale): (u32, u32, u32, u32),
     title: &str,
@@ -144,12 +144,12 @@ fn compose(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::model::Models;
+    use model::Models;
 
     #[test]
     fn a_replay_writes_a_gif_of_every_kept_step_and_refuses_another_extension() {
         let smoke = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        let config = shared::Config::load(&smoke, &[]).unwrap();
+        let config = protocol::Config::load(&smoke, &[]).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let weights = dir.path().join("w.safetensors");
         std::fs::write(&weights, Models::new(&config, tch::Device::Cpu).weights_to_bytes()).unwrap();

@@ -17,10 +17,10 @@ use anyhow::{Context, Result};
 use image::RgbImage;
 use plotters::prelude::*;
 use serde::Serialize;
-use shared::config::PlayroomConfig;
-use shared::model::maps::{axis_value, cell_of, SelfPredMaps, FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, YAW};
-use shared::model::{Encoding, Policy};
-use shared::{ConfigArgs, GroundTruth};
+use protocol::config::PlayroomConfig;
+use model::maps::{axis_value, cell_of, SelfPredMaps, FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, YAW};
+use model::{Encoding, Policy};
+use protocol::{ConfigArgs, GroundTruth};
 use tch::Tensor;
 
 use super::canvas::{self, drawn, Area, PlanView};
@@ -247,12 +247,12 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::model::Models;
+    use model::Models;
 
     #[test]
     fn a_rollout_writes_one_map_per_step_with_two_frames_and_refuses_foreign_weights() {
         let smoke = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        let config = shared::Config::load(&smoke, &[]).unwrap();
+        let config = protocol::Config::load(&smoke, &[]).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let weights = dir.path().join("w.safetensors");
         std::fs::write(&weights, Models::new(&config, tch::Device::Cpu).weights_to_bytes()).unwrap();
@@ -279,7 +279,7 @@ mod tests {
         let fig5 = image::open(args.out.join("figure5.png")).unwrap();
         assert!(fig5.width() >= 600, "the Figure 5 view of the rollout");
         // Weights of another variant are refused, naming it.
-        let other = shared::Config::load(&smoke, &["model.variant=\"LF-SP\"".into()]).unwrap();
+        let other = protocol::Config::load(&smoke, &["model.variant=\"LF-SP\"".into()]).unwrap();
         std::fs::write(&weights, Models::new(&other, tch::Device::Cpu).weights_to_bytes()).unwrap();
         let e = selfpred(&args).unwrap_err();
         assert!(format!("{e:#}").contains("LF-SP"), "{e:#}");

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use shared::ConfigArgs;
+use protocol::ConfigArgs;
 
 use crate::playroom::{N_SHAPES, Playroom, SHAPE_NAMES};
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use shared::{ConfigArgs, GroundTruth};
+use protocol::{ConfigArgs, GroundTruth};
 
 use crate::playroom::Playroom;
 

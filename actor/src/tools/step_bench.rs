@@ -4,8 +4,8 @@
 //! services: between steps, outside the clock, it drains the slices and hands back every credit at
 //! once, so the actor never waits.
 
-use shared::transport::Transport;
-use shared::Config;
+use protocol::transport::Transport;
+use protocol::Config;
 
 use crate::actor_loop::ActorLoop;
 use crate::stages::Stages;

@@ -7,7 +7,7 @@
 //!
 //! cargo run --release -p playroom-bridge --example bench_bridge -- [--config F]... [--json FILE]
 
-#[path = "../../../shared/examples/common/measure.rs"]
+#[path = "../../../shared/model/examples/common/measure.rs"]
 mod measure;
 
 use std::path::PathBuf;
@@ -19,9 +19,9 @@ use anyhow::Context;
 use clap::Parser;
 use measure::{measure, sample_slice, Figures};
 use serde_json::{json, Map, Value};
-use shared::transport::Transport;
-use shared::wire::SliceLayout;
-use shared::Config;
+use protocol::transport::Transport;
+use protocol::wire::SliceLayout;
+use protocol::Config;
 
 #[derive(Parser)]
 struct Args {
@@ -37,7 +37,7 @@ struct Args {
     json: Option<PathBuf>,
 }
 
-fn host_config(path: &PathBuf, host: &str, port: u16) -> anyhow::Result<Config> {
+fn host_config(path: &std::path::Path, host: &str, port: u16) -> anyhow::Result<Config> {
     let mut config = Config::load(path, &[])?;
     config.transport.service_prefix = format!("bench-{host}-{}", std::process::id());
     config.network.topic_prefix = format!("bench-{}", std::process::id());
@@ -77,7 +77,7 @@ fn deliver(from: &Config, to: &Config, n: usize) -> anyhow::Result<Figures> {
 }
 
 fn main() -> anyhow::Result<()> {
-    shared::logging::init();
+    protocol::logging::init();
     let args = Args::parse();
     let mut out = Map::new();
     for path in &args.config {

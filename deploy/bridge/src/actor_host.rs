@@ -5,9 +5,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use shared::Config;
-use shared::transport::{ProgressPublisher, Transport, WeightsPublisher};
-use shared::wire::SliceLayout;
+use protocol::Config;
+use protocol::transport::{ProgressPublisher, Transport, WeightsPublisher};
+use protocol::wire::SliceLayout;
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
@@ -60,7 +60,7 @@ struct Downlink {
     transport: Transport,
     weights: Option<WeightsPublisher>,
     progress: ProgressPublisher,
-    notifier: iceoryx2::port::notifier::Notifier<shared::transport::Svc>,
+    notifier: iceoryx2::port::notifier::Notifier<protocol::transport::Svc>,
     last_version: Option<u64>,
     learner_incarnation: Option<u64>,
     expected_layout: serde_json::Value,

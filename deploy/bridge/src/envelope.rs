@@ -4,7 +4,7 @@
 //! it, so a message another host would refuse is refused, counted and never forwarded.
 
 use bytemuck::Pod;
-use shared::wire::{ProgressHeader, SliceError, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
+use protocol::wire::{ProgressHeader, SliceError, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 
 /// First bytes of every bridge message; a bump means an incompatible envelope.
 pub const MAGIC: [u8; 4] = *b"PRB1";
@@ -69,7 +69,7 @@ pub fn open_weights(bytes: &[u8]) -> Result<(WeightsHeader, &[u8]), EnvelopeErro
 pub fn open_progress(bytes: &[u8], max_actors: usize) -> Result<(ProgressHeader, Vec<u64>), EnvelopeError> {
     let (header, payload) = split::<ProgressHeader>(bytes)?;
     version(header.format_version)?;
-    let expected = 2 * max_actors * size_of::<u64>();
+    let expected = protocol::wire::credits::payload_len(max_actors) * size_of::<u64>();
     if payload.len() != expected {
         return Err(EnvelopeError::Progress { got: payload.len(), expected, actors: max_actors });
     }

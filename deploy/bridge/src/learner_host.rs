@@ -6,9 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use shared::Config;
-use shared::transport::{HistoryPublisher, Transport};
-use shared::wire::SliceLayout;
+use protocol::Config;
+use protocol::transport::{HistoryPublisher, Transport};
+use protocol::wire::SliceLayout;
 use zenoh::bytes::ZBytes;
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};

@@ -22,7 +22,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use shared::Config;
+use protocol::Config;
 use zenoh::Wait;
 
 pub use session::{Keys, Role};
@@ -62,7 +62,7 @@ impl Counters {
 pub fn layout_of(config: &Config) -> serde_json::Value {
     let p = &config.playroom;
     serde_json::json!({
-        "format_version": shared::wire::FORMAT_VERSION,
+        "format_version": protocol::wire::FORMAT_VERSION,
         "image": format!("{}x{}", p.image_height, p.image_width),
         "action_dim": config.action_dim(),
         "horizon": config.policy.horizon,
@@ -130,10 +130,10 @@ fn check_endpoints(config: &Config, role: Role, endpoints: &[String]) -> Result<
         Role::Learner => opened.network.listen = endpoints.to_vec(),
         Role::Actors => opened.network.connect = endpoints.to_vec(),
     }
-    shared::config::validate(&opened)?;
+    protocol::config::validate(&opened)?;
     if role == Role::Learner && opened.network.insecure {
         opened.network.insecure = false;
-        if shared::config::validate(&opened).is_err() {
+        if protocol::config::validate(&opened).is_err() {
             tracing::warn!(?endpoints, "listening on the network without TLS or user/password (network.insecure = true)");
         }
     }
@@ -144,7 +144,7 @@ fn check_endpoints(config: &Config, role: Role, endpoints: &[String]) -> Result<
 /// slice round in a circle, two of one role would carry it twice; on one machine two "hosts" need
 /// two `transport.service_prefix`es.
 fn refuse_a_loop(config: &Config, role: Role) -> Result<()> {
-    let probe = shared::transport::Transport::open(config, &format!("check-{}", role.node_prefix()))?;
+    let probe = protocol::transport::Transport::open(config, &format!("check-{}", role.node_prefix()))?;
     // Any other bridge on these services: of the other role it closes a circle, of the same role
     // it sends every slice (or every weight) twice.
     let mut clash = probe.alive_nodes(Role::Actors.node_prefix());
@@ -174,7 +174,7 @@ mod tests {
         let config = Config::default();
         let stop = Arc::new(AtomicBool::new(false));
         let err = run(&config, Role::Learner, &["tcp/0.0.0.0:7447".into()], stop).unwrap_err();
-        assert!(err.chain().any(|e| e.downcast_ref::<shared::ConfigError>().is_some()), "{err:#}");
+        assert!(err.chain().any(|e| e.downcast_ref::<protocol::ConfigError>().is_some()), "{err:#}");
         let msg = format!("{err:#}");
         assert!(msg.contains("network.listen") && msg.contains("tcp/0.0.0.0:7447 is not loopback"), "{msg}");
     }

@@ -12,7 +12,7 @@ use clap::Parser;
 #[command(name = "bridge", version, about = "Carry Playroom's slices, weights and credits between this host's iceoryx2 and zenoh")]
 struct Cli {
     #[command(flatten)]
-    config: shared::ConfigArgs,
+    config: protocol::ConfigArgs,
     /// `learner`: this host runs the learner and listens; `actors`: this host runs actors and connects.
     #[arg(long, value_enum)]
     role: bridge::Role,
@@ -23,9 +23,9 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    shared::logging::init();
+    protocol::logging::init();
     let cli = Cli::parse();
-    shared::exit_code(run(&cli))
+    protocol::exit_code(run(&cli))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
@@ -35,7 +35,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
             bridge::Role::Learner => config.network.listen = cli.endpoints.clone(),
             bridge::Role::Actors => config.network.connect = cli.endpoints.clone(),
         }
-        shared::config::validate(&config)?;
+        protocol::config::validate(&config)?;
     }
     let role = cli.role;
     let endpoints = match cli.role {
@@ -43,7 +43,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         bridge::Role::Actors => config.network.connect.clone(),
     };
     // A node of our own installs iceoryx2's SIGINT/SIGTERM handling and tells us when to stop.
-    let signals = shared::transport::Transport::open(&config, "bridge")?;
+    let signals = protocol::transport::Transport::open(&config, "bridge")?;
     let stop = Arc::new(AtomicBool::new(false));
     let worker = {
         let stop = stop.clone();

@@ -3,7 +3,7 @@
 //! hosts it was told about.
 
 use anyhow::{Context, Result};
-use shared::config::NetworkConfig;
+use protocol::config::NetworkConfig;
 
 /// Which side of the network a bridge sits on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

@@ -1,5 +1,5 @@
 use super::*;
-use shared::GroundTruth;
+use protocol::GroundTruth;
 
 /// The smoke profile: 4 actors, batch 8 (2 slices per actor), gather 3, horizon 5, 16 actor slots.
 fn config(sets: &[&str]) -> Config {
@@ -73,9 +73,12 @@ fn malformed_slices_are_refused_and_counted_by_reason() {
     assert_eq!(b.queued(), 0, "nothing malformed is queued");
 }
 
+/// A way to spoil a slice or header that the batcher must refuse.
+type Spoil<T> = Box<dyn Fn(&mut T)>;
+
 #[test]
 fn finite_but_absurd_values_are_refused() {
-    let cases: Vec<(&str, Box<dyn Fn(&mut HistorySlice)>)> = vec![
+    let cases: Vec<(&str, Spoil<HistorySlice>)> = vec![
         ("actions", Box::new(|s| s.actions[3] = 3.4e38)),
         ("actions", Box::new(|s| s.actions[0] = -1.01)),
         ("masked_actions", Box::new(|s| s.masked_actions[1] = 2.0)),
@@ -98,7 +101,7 @@ fn finite_but_absurd_values_are_refused() {
 
 #[test]
 fn counters_that_contradict_each_other_or_jump_are_refused() {
-    let spoiled: Vec<Box<dyn Fn(&mut SliceHeader)>> = vec![
+    let spoiled: Vec<Spoil<SliceHeader>> = vec![
         Box::new(|h| h.play_steps = h.env_steps + 1),
         Box::new(|h| h.distance_sum = 1e300),
         Box::new(|h| h.contribution = u64::MAX),

@@ -55,13 +55,13 @@ pub struct CampaignArgs {
 }
 
 pub fn campaign(args: &CampaignArgs) -> Result<()> {
-    let plan = LoadedPlan::load(&args.plan).map_err(|e| shared::UsageError(e.to_string()))?;
+    let plan = LoadedPlan::load(&args.plan).map_err(|e| protocol::UsageError(e.to_string()))?;
     let states = || plan.plan.runs.iter().map(|r| RunState::read(&plan, r)).collect::<Vec<_>>();
     print!("{}", progress::table(&states()));
     if args.status {
         return Ok(());
     }
-    shared::termination::install().context("installing the SIGINT/SIGTERM handlers")?;
+    protocol::termination::install().context("installing the SIGINT/SIGTERM handlers")?;
     let deadline = args.minutes.map(|m| Instant::now() + Duration::from_secs_f64(60.0 * m));
     let steps = Steps { exe: std::env::current_exe().context("finding this binary")?, deadline };
     // Before any training: without them a run trains without live validation, and its curves
@@ -90,17 +90,15 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
         let dir = plan.run_dir(run);
         let mut state = RunState::read(&plan, run);
         let mut sets = plan.plan.sets_for(run);
-        if !state.trained() {
-            if let Some(from) = &run.c_from {
+        if !state.trained()
+            && let Some(from) = &run.c_from {
                 sets.push(format!("policy.loss_bins=[{}]", steps.calibrated_c(&plan, from)?));
             }
-        }
-        if let Some(source) = run.continues.as_deref().and_then(|name| plan.run(name)) {
-            if state.done == 0 {
+        if let Some(source) = run.continues.as_deref().and_then(|name| plan.run(name))
+            && state.done == 0 {
                 continue_from(&plan.run_dir(source), &dir).with_context(|| format!("{}: starting from {}", run.name, source.name))?;
                 state = RunState::read(&plan, run);
             }
-        }
         while !state.trained() {
             if steps.should_stop() {
                 return stopped(&states(), &failed);
@@ -174,7 +172,7 @@ fn evaluations_failed(failed: &[String]) -> Result<()> {
 fn continue_from(source: &Path, dir: &Path) -> Result<()> {
     let checkpoint = crate::checkpoint::list(&source.join("checkpoints")).into_iter().next().context("it has no checkpoint")?;
     std::fs::create_dir_all(dir.join("checkpoints"))?;
-    for name in [shared::config::RESOLVED_TOML, crate::metrics::CSV, crate::validation::CSV] {
+    for name in [protocol::config::RESOLVED_TOML, crate::metrics::CSV, crate::evaluation::validation::CSV] {
         if source.join(name).exists() {
             copy_atomically(&source.join(name), &dir.join(name))?;
         }
@@ -229,11 +227,11 @@ struct Steps {
 
 impl Steps {
     fn should_stop(&self) -> bool {
-        shared::termination::requested() || self.deadline.is_some_and(|d| Instant::now() >= d)
+        protocol::termination::requested() || self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
     /// `sets`: the run's overrides (`Plan::sets_for`, and a calibrated C).
-    fn train(&self, plan: &LoadedPlan, sets: &[String], config: &shared::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
+    fn train(&self, plan: &LoadedPlan, sets: &[String], config: &protocol::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
         let mut cmd = Command::new(&self.exe);
         cmd.arg("launch").arg("--config").arg(&plan.plan.config).arg("--run-dir").arg(dir);
         if crate::run_dir::holds_run(dir).map_err(|e| anyhow::anyhow!("{e}"))?.is_some() {
@@ -255,7 +253,7 @@ impl Steps {
         let twin = plan.run(&from.run).expect("the plan check found the twin");
         let dir = plan.run_dir(twin);
         anyhow::ensure!(RunState::read(plan, twin).trained(), "c_from: `{}` is not trained yet", from.run);
-        let current = crate::calibrate::proposed_c(&dir).ok().filter(|(v, _)| *v == from.min_policy_version);
+        let current = crate::evaluation::calibrate::proposed_c(&dir).ok().filter(|(v, _)| *v == from.min_policy_version);
         let (_, c) = match current {
             Some(found) => found,
             None => {
@@ -266,14 +264,14 @@ impl Steps {
                 if self.should_stop() {
                     bail!("interrupted during `learner calibrate`; run the campaign again to redo it");
                 }
-                crate::calibrate::proposed_c(&dir)?
+                crate::evaluation::calibrate::proposed_c(&dir)?
             }
         };
         c.with_context(|| {
             format!(
                 "c_from: the ego-motion and play losses of `{}` overlap, so the rule proposes no C (see {}); give this run a C with set = [\"policy.loss_bins=[...]\"] instead",
                 from.run,
-                dir.join(crate::calibrate::CALIBRATION_JSON).display()
+                dir.join(crate::evaluation::calibrate::CALIBRATION_JSON).display()
             )
         })
     }
@@ -295,7 +293,7 @@ impl Steps {
     /// maps with the Figure 5 view (`actor selfpred`), both from the exported final weights.
     fn views(&self, dir: &Path, name: &str, updates: u64) -> Result<()> {
         let actor = self.exe.with_file_name("actor");
-        let (config, weights) = (dir.join(shared::config::RESOLVED_TOML), dir.join(crate::export::WEIGHTS_FILE));
+        let (config, weights) = (dir.join(protocol::config::RESOLVED_TOML), dir.join(crate::evaluation::export::WEIGHTS_FILE));
         if !weights.exists() {
             // Exports are not committed; the final checkpoint is.
             let mut cmd = Command::new(&self.exe);
@@ -337,7 +335,7 @@ impl Steps {
     /// The held-out datasets of the profile (with the plan's overrides), made once (about ten
     /// minutes on the cpu profile).
     fn datasets(&self, profile: &Path, sets: &[String]) -> Result<()> {
-        let config = shared::Config::load(profile, sets)?;
+        let config = protocol::Config::load(profile, sets)?;
         let dir = PathBuf::from(&config.evaluation.dataset_dir);
         if dir.join("id_easy/manifest.json").exists() && dir.join("recognition/manifest.json").exists() {
             return Ok(());

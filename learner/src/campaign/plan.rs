@@ -34,7 +34,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
-use shared::{Config, ConfigError};
+use protocol::{Config, ConfigError};
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use serde::Serialize;
-use shared::wire::{HistorySlice, SliceHeader, SliceLayout};
+use protocol::wire::{HistorySlice, SliceHeader, SliceLayout};
 
 const LOSSES_CSV: &str = "losses.csv";
 /// What `learner calibrate` writes into the run directory it read.
@@ -319,7 +319,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     let proposal = propose(&ego, &play, args.tail);
     let (bins, windows) = if args.windows > 0 {
         let config = args.run_dir.join("config.toml");
-        let bins = shared::Config::load(&config, &[]).with_context(|| format!("reading the run's loss bins from {}", config.display()))?.policy.loss_bins;
+        let bins = protocol::Config::load(&config, &[]).with_context(|| format!("reading the run's loss bins from {}", config.display()))?.policy.loss_bins;
         let windows = windows(&records, args.windows, &bins);
         (bins, windows)
     } else {
@@ -446,7 +446,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let smoke = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
         std::fs::copy(smoke, dir.path().join("config.toml")).unwrap();
-        let bins = shared::Config::load(std::path::Path::new(smoke), &[]).unwrap().policy.loss_bins;
+        let bins = protocol::Config::load(std::path::Path::new(smoke), &[]).unwrap().policy.loss_bins;
         let csv = format!("{HEADER}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,12,0.2,0\n");
         std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
         let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 10 };

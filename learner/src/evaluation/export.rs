@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use shared::model::Trainer;
+use model::Trainer;
 
 use crate::checkpoint;
 use crate::EvalArgs;
@@ -26,7 +26,7 @@ pub struct ExportArgs {
 /// Entry point of `learner export`; returns the file written.
 pub fn export(args: &ExportArgs) -> Result<PathBuf> {
     let config = args.run.load_config()?;
-    shared::model::init_torch(1);
+    model::init_torch(1);
     let mut trainer = Trainer::new(&config, tch::Device::Cpu);
     let (path, counters, state) = match &args.run.checkpoint {
         Some(path) => {
@@ -48,13 +48,13 @@ pub fn export(args: &ExportArgs) -> Result<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::model::Models;
+    use model::Models;
 
     #[test]
     fn export_writes_the_checkpoints_weights_and_refuses_an_empty_run() {
         let run = tempfile::tempdir().unwrap();
         let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        let config = shared::Config::load(path, &[]).unwrap();
+        let config = protocol::Config::load(path, &[]).unwrap();
         config.write_resolved(run.path()).unwrap();
         let args = ExportArgs {
             run: EvalArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] },

@@ -5,14 +5,14 @@
 //! a light unsmoothed curve under its moving average; several seeds of one variant are thin lines
 //! (each seed's moving average) around their mean, drawn bold.
 //!
-//! Text is drawn with plotters' `ab_glyph` backend from the font of `shared::font`.
+//! Text is drawn with plotters' `ab_glyph` backend from the font of `protocol::font`.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use plotters::prelude::*;
-use shared::Config;
+use protocol::Config;
 
 /// Options of `learner plot`.
 #[derive(Debug, Clone, clap::Args)]
@@ -64,7 +64,7 @@ impl Scale {
 
 /// Register the font once per process (plotters keeps a `&'static` to its bytes).
 fn register_font() -> Result<()> {
-    shared::font::register_with_plotters(FONT).map_err(anyhow::Error::msg)
+    protocol::font::register_with_plotters(FONT).map_err(anyhow::Error::msg)
 }
 
 /// A CSV with a header, as named columns of numbers (an empty or unparsable cell is NaN).

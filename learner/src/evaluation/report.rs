@@ -116,7 +116,7 @@ pub const VALIDATION_ROWS: usize = 3;
 
 /// Collect one run's figures from its directory.
 pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
-    let config = shared::Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading {}", dir.display()))?;
+    let config = protocol::Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading {}", dir.display()))?;
     let metrics = read_csv(&dir.join("metrics.csv"));
     let name = dir.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned());
     let mut f = RunFigures { name, variant: config.model.variant.to_string(), seed: config.training.seed, minutes, ..RunFigures::default() };
@@ -413,8 +413,8 @@ mod tests {
     #[test]
     fn validation_cells_average_the_last_three_checkpoints() {
         let dir = tempfile::tempdir().unwrap();
-        shared::Config::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/smoke.toml"), &[]).unwrap().write_resolved(dir.path()).unwrap();
-        let mut csv = String::from(crate::validation::COLUMNS);
+        protocol::Config::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/smoke.toml"), &[]).unwrap().write_resolved(dir.path()).unwrap();
+        let mut csv = String::from(crate::evaluation::validation::COLUMNS);
         for (u, f) in [(1000, 0.9), (4000, 0.4), (2000, 0.1), (3000, 0.1)] {
             csv.push_str(&format!("\n{u},0,0,0,0,0,0,{f},0"));
         }

@@ -8,8 +8,8 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use shared::dataset::{IdSet, SetKind};
-use shared::model::{InverseDynamics, Models, thresh_action};
+use protocol::dataset::{IdSet, SetKind};
+use model::{InverseDynamics, Models, thresh_action};
 use tch::{Kind, Tensor};
 
 use crate::checkpoint;
@@ -209,7 +209,7 @@ pub struct ValidateArgs {
 
 pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
     let config = args.run.load_config()?;
-    shared::model::init_torch(config.training.threads);
+    model::init_torch(config.training.threads);
     let validator = Validator::load(Path::new(&config.evaluation.dataset_dir), &args.run.run_dir)?;
     let files: Vec<PathBuf> = match &args.run.checkpoint {
         Some(file) => vec![file.clone()],
@@ -221,9 +221,9 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
             all.into_iter().filter(|f| checkpoint::version_of(f).is_none_or(|v| !done.contains(&v))).collect()
         }
     };
-    let mut trainer = shared::model::Trainer::new(&config, shared::model::device(&config.training.device));
+    let mut trainer = model::Trainer::new(&config, model::device(&config.training.device));
     let mut rows = Vec::with_capacity(files.len());
-    let progress = shared::progress::Progress::new("validation", files.len() as u64, "checkpoints");
+    let progress = protocol::progress::Progress::new("validation", files.len() as u64, "checkpoints");
     for path in files {
         let (counters, state) = checkpoint::load(&path)?;
         trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
@@ -275,7 +275,7 @@ mod tests {
     #[test]
     fn group_accuracies_count_the_argmax_per_dimension() {
         // Two examples of one slot: v_fwd right twice, v_θ once, force 4 of 6, torque 0 of 6.
-        let target = vec![vec![2, 0, 1, 1, 1, 0, 0, 0], vec![1, 2, 0, 2, 1, 1, 1, 1]];
+        let target = [vec![2, 0, 1, 1, 1, 0, 0, 0], vec![1, 2, 0, 2, 1, 1, 1, 1]];
         let picks = vec![vec![2, 0, 1, 0, 1, 2, 2, 2], vec![1, 1, 0, 2, 0, 2, 2, 2]];
         let mut counts = DimCounts::new(8);
         counts.add(&logits_picking(&picks), &Tensor::from_slice(&target.concat()).view([2, 8]));
@@ -301,13 +301,13 @@ mod tests {
         assert_eq!(g.torque, 0.25);
     }
 
-    fn smoke() -> shared::Config {
+    fn smoke() -> protocol::Config {
         let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        shared::Config::load(path, &[]).unwrap()
+        protocol::Config::load(path, &[]).unwrap()
     }
 
     /// A smoke-sized ID set of `n` examples with arbitrary pixels and actions.
-    fn synthetic(config: &shared::Config, kind: SetKind, n: usize) -> IdSet {
+    fn synthetic(config: &protocol::Config, kind: SetKind, n: usize) -> IdSet {
         let (h, w) = (config.playroom.image_height, config.playroom.image_width);
         let mut manifest = empty(kind).manifest;
         (manifest.image_height, manifest.image_width, manifest.count) = (h, w, n);
@@ -331,7 +331,7 @@ mod tests {
         let set = synthetic(&config, SetKind::IdHard, 70); // more than one batch of 64
         let scores = evaluate(&models, &set);
         let (h, w) = (config.playroom.image_height as i64, config.playroom.image_width as i64);
-        let batch = shared::model::Batch {
+        let batch = model::Batch {
             frames: Tensor::from_slice(&set.frames).view([70, 3, h, w, 3]),
             actions: Tensor::from_slice(&set.actions).view([70, 2, 8]),
             masked_actions: Tensor::from_slice(&set.masked_actions).view([70, 2, 8]),
@@ -349,12 +349,12 @@ mod tests {
     fn validate_appends_a_row_per_checkpoint_oldest_first() {
         let (run, data) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
         let set = format!("evaluation.dataset_dir={}", data.path().display());
-        let config = shared::Config::from_toml_str(&smoke().to_toml_string(), "smoke", &[set]).unwrap();
+        let config = protocol::Config::from_toml_str(&smoke().to_toml_string(), "smoke", &[set]).unwrap();
         config.write_resolved(run.path()).unwrap();
         for kind in [SetKind::IdEasy, SetKind::IdHard] {
             synthetic(&config, kind, 5).write(&data.path().join(kind.dir_name())).unwrap();
         }
-        let trainer = shared::model::Trainer::new(&config, tch::Device::Cpu);
+        let trainer = model::Trainer::new(&config, tch::Device::Cpu);
         for version in [20, 10] {
             let counters = checkpoint::Counters { policy_version: version, ..Default::default() };
             checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
@@ -373,15 +373,15 @@ mod tests {
         assert_eq!(again.iter().map(|r| r.update).collect::<Vec<_>>(), [30], "only the new checkpoint");
     }
 
-    fn save_more(run: &tempfile::TempDir, trainer: &shared::model::Trainer, version: u64) {
+    fn save_more(run: &tempfile::TempDir, trainer: &model::Trainer, version: u64) {
         let counters = checkpoint::Counters { policy_version: version, ..Default::default() };
         checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
     }
 
     fn empty(kind: SetKind) -> IdSet {
         IdSet {
-            manifest: shared::dataset::Manifest {
-                format: shared::dataset::FORMAT,
+            manifest: protocol::dataset::Manifest {
+                format: protocol::dataset::FORMAT,
                 kind,
                 profile: "t".into(),
                 image_height: 1,

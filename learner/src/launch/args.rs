@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use shared::{Config, ConfigArgs, UsageError};
+use protocol::{Config, ConfigArgs, UsageError};
 
 /// What `./launch.sh --help` prints below the options.
 const AFTER_HELP: &str = "\

@@ -69,7 +69,7 @@ impl Curves {
         let thin = |s: &Vec<f64>| -> Vec<Option<f64>> {
             let mut points: Vec<Option<f64>> = s.iter().step_by(stride).map(|v| v.is_finite().then_some(*v)).collect();
             // Always end on the newest row, so the page's last point is where the run stands.
-            if rows > 0 && (rows - 1) % stride != 0 {
+            if rows > 0 && !(rows - 1).is_multiple_of(stride) {
                 points.push(s[rows - 1].is_finite().then_some(s[rows - 1]));
             }
             points

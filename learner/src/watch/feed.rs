@@ -10,11 +10,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use serde::Serialize;
-use shared::model::maps::{cell_of, SelfPredMaps, FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, YAW};
-use shared::model::Models;
-use shared::transport::{PreviewSubscriber, Transport, WeightsSubscriber};
-use shared::wire::{Preview, PreviewLayout, FORMAT_VERSION};
-use shared::Config;
+use model::maps::{cell_of, SelfPredMaps, FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, YAW};
+use model::Models;
+use protocol::transport::{PreviewSubscriber, Transport, WeightsSubscriber};
+use protocol::wire::{Preview, PreviewLayout, FORMAT_VERSION};
+use protocol::Config;
 use tch::Tensor;
 
 /// How often the thread looks for new previews when the page asks nothing (previews arrive at
@@ -188,8 +188,8 @@ impl Maps<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::wire::PreviewHeader;
-    use shared::GroundTruth;
+    use protocol::wire::PreviewHeader;
+    use protocol::GroundTruth;
 
     fn preview(id: u32, incarnation: u64, scene_id: u64, x: f32) -> Preview {
         let header = PreviewHeader { actor_id: id, incarnation, scene_id, ..PreviewHeader::default() };

@@ -16,8 +16,8 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use anyhow::{Context, Result};
-use shared::config::{WatchConfig, WATCH_TOKEN_ENV};
-use shared::ConfigArgs;
+use protocol::config::{WatchConfig, WATCH_TOKEN_ENV};
+use protocol::ConfigArgs;
 
 /// The URL the page got (one line), written once it listens: with `watch.port = 0` the only way
 /// to learn the port. The launcher prints it.
@@ -38,7 +38,7 @@ pub struct WatchArgs {
 pub fn access_token(watch: &WatchConfig) -> Result<Option<String>> {
     let token = std::env::var(WATCH_TOKEN_ENV).ok().filter(|t| !t.is_empty());
     if token.is_none() && !watch.loopback() {
-        return Err(shared::UsageError(format!(
+        return Err(protocol::UsageError(format!(
             "watch.address = {} is not loopback: the page would show the run to anyone who reaches it; \
              set an access token in ${WATCH_TOKEN_ENV} (the page asks for it), listen on 127.0.0.1 and \
              use an SSH tunnel, or pass --no-watch",
@@ -53,9 +53,9 @@ pub fn access_token(watch: &WatchConfig) -> Result<Option<String>> {
 pub fn watch(args: &WatchArgs) -> Result<()> {
     let config = args.config.load()?;
     let token = access_token(&config.watch)?;
-    shared::model::init_torch(1);
+    model::init_torch(1);
     // Like an actor: the page never competes with the learner for a core.
-    if let Err(e) = shared::sched::lower_priority(config.policy.nice) {
+    if let Err(e) = protocol::sched::lower_priority(config.policy.nice) {
         tracing::warn!("could not lower the page's priority: {e}");
     }
     let board = Arc::new(Mutex::new(feed::Board::default()));
@@ -97,7 +97,7 @@ async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::
     crate::atomic::write(&run_dir.join(URL_FILE), format!("{url}\n").as_bytes()).context("writing watch.url")?;
     tracing::info!(%url, token = app.token.is_some(), "the live page is up");
     let stopped = async {
-        while !shared::termination::requested() {
+        while !protocol::termination::requested() {
             tokio::time::sleep(std::time::Duration::from_millis(100)).await;
         }
     };

@@ -16,7 +16,7 @@ use axum::Router;
 use base64::Engine as _;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
-use shared::{Config, SHAPE_NAMES};
+use protocol::{Config, SHAPE_NAMES};
 
 use super::curves::Curves;
 use super::feed::{Board, MapRequest};

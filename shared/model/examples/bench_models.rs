@@ -2,15 +2,15 @@
 //! encode of one frame), the actor's per-step world-model loss, and one learner update at the
 //! profile's batch size — the same update in PyTorch (scripts/bench_pytorch.py) beside it.
 //!
-//! cargo run --release -p playroom-shared --example bench_models -- --config configs/cpu.toml --config configs/paper.toml
+//! cargo run --release -p playroom-model --example bench_models -- --config configs/cpu.toml --config configs/paper.toml
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::Parser;
-use shared::model::{self, Batch, Models, Policy, Trainer};
-use shared::Config;
+use model::{self, Batch, Models, Policy, Trainer};
+use protocol::Config;
 use tch::{Device, Kind, Tensor};
 
 #[derive(Parser)]
@@ -94,7 +94,7 @@ fn update_ms(config: &Config, updates: usize) -> f64 {
 
 /// `same_malloc`: give the Python process the allocator setting `init_torch` gives ours.
 fn pytorch_ms(config: &Config, updates: usize, same_malloc: bool) -> anyhow::Result<f64> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let arch = serde_json::to_string(&model::Architecture::from_config(config))?;
     let bins: Vec<String> = config.policy.loss_bins.iter().map(f64::to_string).collect();
     let mut command = std::process::Command::new(root.join(".venv/bin/python"));

@@ -5,12 +5,13 @@
 //!   - a copying baseline: the same bytes serialised with bincode, through a Unix-domain socket,
 //!     read and deserialised into owned vectors;
 //!   - the physical floor: one `memcpy` of the payload into a preallocated buffer.
+//!
 //! Latency is measured one message in flight (the receiver acknowledges through an atomic before
 //! the next is sent); throughput with `max_in_flight` messages in flight. Both ends run in one
 //! process on two threads, so one clock stamps both. Then the time from a weight broadcast to 16
 //! subscribed actors (threads, each with its own models, polling every 100 µs) having loaded it.
 //!
-//! cargo run --release -p playroom-shared --example bench_transport -- [--json FILE]
+//! cargo run --release -p playroom-model --example bench_transport -- [--json FILE]
 
 use std::io::{Read, Write};
 use std::os::unix::net::UnixStream;
@@ -26,10 +27,10 @@ use clap::Parser;
 mod measure;
 use measure::{measure, percentiles, sample_slice, Figures};
 use serde_json::{json, Map, Value};
-use shared::model::Models;
-use shared::wire::{HistorySlice, SliceHeader, SliceLayout, FORMAT_VERSION};
-use shared::transport::Transport;
-use shared::Config;
+use model::Models;
+use protocol::wire::{HistorySlice, SliceHeader, SliceLayout, FORMAT_VERSION};
+use protocol::transport::Transport;
+use protocol::Config;
 
 #[derive(Parser)]
 struct Args {
@@ -177,13 +178,12 @@ fn iceoryx_weights(config: &Config, blob: &[u8], n: usize) -> anyhow::Result<Fig
         let actor = Transport::open(config, "actor-0").expect("actor node");
         let subscriber = actor.weights_subscriber().expect("subscriber");
         move |i| loop {
-            if let Some(sample) = subscriber.receive().expect("receive") {
-                if sample.user_header().policy_version == i {
+            if let Some(sample) = subscriber.receive().expect("receive")
+                && sample.user_header().policy_version == i {
                     std::hint::black_box(sample.payload()[blob.len() - 1]);
                     let _ = &actor;
                     break;
                 }
-            }
             std::hint::spin_loop();
         }
     };
@@ -197,7 +197,7 @@ fn socket_weights(blob: &[u8], n: usize) -> anyhow::Result<Figures> {
 /// Milliseconds from the start of a weight broadcast to the last of `k` actors having loaded it,
 /// median over `rounds` broadcasts.
 fn broadcast_to_actors(config: &Config, k: usize, rounds: u64) -> anyhow::Result<f64> {
-    shared::model::init_torch(1);
+    model::init_torch(1);
     let blob = Models::new(config, tch::Device::Cpu).weights_to_bytes();
     let learner = Transport::open(config, "learner")?;
     let publisher = learner.weights_publisher(blob.len())?;
@@ -285,7 +285,7 @@ fn main() -> anyhow::Result<()> {
         out.insert(format!("ipc_zeroed_vs_memcpy_slice_{profile}"), json!(zeroed.p50_us / copy.p50_us));
         println!("   before (zeroed loan): {:.2}x one memcpy", zeroed.p50_us / copy.p50_us);
 
-        shared::model::init_torch(1);
+        model::init_torch(1);
         let blob = Models::new(&config, tch::Device::Cpu).weights_to_bytes();
         println!("-- weight blob, {profile} profile: {} bytes", blob.len());
         let n = (args.messages / 4).max(100);

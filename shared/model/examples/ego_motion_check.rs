@@ -1,17 +1,17 @@
 //! Diagnostic: can the ID world model learn ego-motion from the easy validation windows alone?
 //! Trains on the first N−800 windows of <dataset_dir>/id_easy and reports v_fwd / v_θ accuracy on
 //! the last 800 every 100 updates. Usage:
-//! cargo run --release -p playroom-shared --example ego_motion_check -- configs/cpu.toml [--set k=v]...
-use shared::dataset::IdSet;
-use shared::model::{thresh_action, Batch, Trainer};
-use shared::Config;
+//! cargo run --release -p playroom-model --example ego_motion_check -- configs/cpu.toml [--set k=v]...
+use protocol::dataset::IdSet;
+use model::{thresh_action, Batch, Trainer};
+use protocol::Config;
 use tch::{Kind, Tensor};
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let sets: Vec<String> = args.iter().skip(1).filter(|a| *a != "--set").cloned().collect();
     let config = Config::load(std::path::Path::new(&args[0]), &sets)?;
-    shared::model::init_torch(1);
+    model::init_torch(1);
     tch::manual_seed(0);
     let set = IdSet::load(&std::path::Path::new(&config.evaluation.dataset_dir).join("id_easy"))?;
     let (h, w) = (config.playroom.image_height as i64, config.playroom.image_width as i64);

@@ -5,7 +5,7 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
-use crate::config::ConvInit;
+use protocol::config::ConvInit;
 
 /// How an encoder is built beyond its channel list.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -1,5 +1,6 @@
-//! The neural models: encoders, the world model (ID, LF), the self-model, the policy,
-//! and the learner's update with its Adam optimiser.
+//! The networks, in libtorch: encoders, the world model (ID, LF), the self-model, the policy, the
+//! learner's update with its Adam optimiser, and their weights on the wire and on disk. Everything
+//! without libtorch that the processes agree on (config, wire format, transport) is in `protocol`.
 //!
 //! Parameter names are paths (`wm.encoder.conv0.weight`, `lf.fc0.bias`, `sm.heads.weight`), so the
 //! safetensors export (`weights.rs`) opens in PyTorch as it is.
@@ -12,6 +13,7 @@ mod policy;
 mod self_model;
 mod targets;
 mod trainer;
+pub mod weights;
 mod world_model;
 
 pub use encoder::{Encoder, EncoderOptions};

@@ -8,7 +8,7 @@ use tch::{nn, Device, Kind, Tensor};
 use super::encoder::{Encoder, EncoderOptions};
 use super::self_model::SelfModel;
 use super::world_model::{InverseDynamics, LatentFuture, WorldModel};
-use crate::config::{Config, Fusion, Variant};
+use protocol::config::{Config, Fusion, Variant};
 use crate::weights::{self, WeightsError, WeightsFile};
 
 /// Every number that fixes a tensor's shape; written into weight headers and compared on load.

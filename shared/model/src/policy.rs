@@ -5,7 +5,7 @@
 use tch::{Kind, Tensor};
 
 use super::models::{Encoding, Models};
-use crate::config::Config;
+use protocol::config::Config;
 
 #[derive(Debug, Clone)]
 pub struct Policy {

@@ -8,7 +8,7 @@ use super::optim::{self, Adam};
 use super::self_model::SelfModel;
 use super::targets::thresh_action;
 use super::world_model::{InverseDynamics, LatentFuture};
-use crate::config::Config;
+use protocol::config::Config;
 use crate::weights::{self, WeightsError, WeightsFile};
 
 /// A batch of history slices at anchors t, on any device.

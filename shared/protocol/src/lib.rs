@@ -1,5 +1,6 @@
-//! What the actor and learner processes share: the configuration, the wire format and transport,
-//! the models (world model, self-model, policy) and their weights.
+//! What every Playroom process agrees on, without libtorch: the configuration, ground truth, the
+//! wire format and transport, the dataset files, and the small services every binary uses (logging,
+//! progress, scheduling, termination). The bridge links only this; the networks are in `model`.
 
 pub mod config;
 pub mod dataset;
@@ -8,11 +9,9 @@ pub mod ground_truth;
 pub mod logging;
 pub mod transport;
 pub mod wire;
-pub mod model;
 pub mod progress;
 pub mod sched;
 pub mod termination;
-pub mod weights;
 
 pub use config::{Config, ConfigArgs, ConfigError, Variant};
 pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS, SHAPE_NAMES};

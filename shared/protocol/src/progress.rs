@@ -54,11 +54,10 @@ impl Progress {
     pub fn set(&self, done: u64) {
         let before = self.inner.done.swap(done, Ordering::Relaxed);
         self.show(done);
-        if before == 0 && done > 0 {
-            if let Some(bar) = &self.inner.bar {
+        if before == 0 && done > 0
+            && let Some(bar) = &self.inner.bar {
                 bar.reset_eta();
             }
-        }
     }
 
     /// A short note shown on the bar (and in the log lines), e.g. the rate or the current item.

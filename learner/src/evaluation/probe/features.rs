@@ -2,7 +2,7 @@
 //! to at most `evaluation.probe_pool`² cells and flattened, plus the FC latent (the pooling is
 //! ours; the paper does not say how it fed large conv layers).
 
-use shared::model::Models;
+use model::Models;
 use tch::{Kind, Tensor};
 
 /// Above this many dimensions a layer is pooled further: the solver's cost grows with D, and the
@@ -84,7 +84,7 @@ pub fn extract(models: &Models, layers: &[Layer], frames: &Tensor, batch: i64) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::Config;
+    use protocol::Config;
 
     fn smoke() -> Config {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");

@@ -18,8 +18,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use rand::SeedableRng;
 use serde::Serialize;
-use shared::dataset::{TransferSet, SPLITS};
-use shared::model::Trainer;
+use protocol::dataset::{TransferSet, SPLITS};
+use model::Trainer;
 
 use crate::checkpoint;
 use elastic_net::Solver;
@@ -80,9 +80,9 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     let started = Instant::now();
     let config = args.run.load_config()?;
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    shared::model::init_torch(threads);
+    model::init_torch(threads);
     tch::manual_seed(config.training.seed as i64);
-    let device = shared::model::device(&config.training.device);
+    let device = model::device(&config.training.device);
     let mut trainer = Trainer::new(&config, device);
     let (checkpoint, policy_version) = if args.untrained {
         (None, None)
@@ -109,7 +109,7 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     }
     let size = [config.playroom.image_height as i64, config.playroom.image_width as i64];
     let mut tasks = Vec::new();
-    let progress = shared::progress::Progress::new("probes", Task::ALL.len() as u64, "tasks");
+    let progress = protocol::progress::Progress::new("probes", Task::ALL.len() as u64, "tasks");
     for task in Task::ALL {
         progress.note(task.name());
         let dir = Path::new(&e.dataset_dir).join(task.set().dir_name());

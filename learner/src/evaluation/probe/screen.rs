@@ -58,7 +58,7 @@ pub fn keep_best(task: Task, figures: &[f64], keep: usize) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::dataset::Labels;
+    use protocol::dataset::Labels;
 
     const CPU: tch::Device = tch::Device::Cpu;
 

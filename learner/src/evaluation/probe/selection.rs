@@ -5,8 +5,8 @@
 use std::time::Instant;
 
 use serde::Serialize;
-use shared::dataset::TransferSplit;
-use shared::model::Models;
+use protocol::dataset::TransferSplit;
+use model::Models;
 use tch::Tensor;
 
 use super::elastic_net::{Design, LinearProbe, Penalty, Solver};
@@ -70,6 +70,10 @@ impl Split {
 
     pub fn len(&self) -> i64 {
         self.frames.size()[0]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }
 

@@ -1,7 +1,7 @@
 //! The three transfer tasks (object presence, localisation, 16-way recognition) and their figures in
 //! the units of the paper's Table 1.
 
-use shared::dataset::{Labels, SetKind};
+use protocol::dataset::{Labels, SetKind};
 use tch::{Kind, Tensor};
 
 use super::elastic_net::{Design, LinearProbe, Penalty, Solver};

@@ -5,8 +5,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Barrier;
 use std::time::{Duration, Instant};
 
-use shared::wire::{HistorySlice, SliceLayout, SLICE_FRAMES};
-use shared::{Config, GroundTruth};
+use protocol::wire::{HistorySlice, SliceLayout, SLICE_FRAMES};
+use protocol::{Config, GroundTruth};
 
 /// A slice with random content for `config`'s layout.
 pub fn sample_slice(config: &Config) -> HistorySlice {

@@ -4,9 +4,9 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke};
-use crate::config::{Fusion, Variant};
-use crate::model::encoder::EncoderOptions;
-use crate::model::{thresh_action, thresh_loss, InverseDynamics, LatentFuture, Models, SelfModel};
+use protocol::config::{Fusion, Variant};
+use crate::encoder::EncoderOptions;
+use crate::{thresh_action, thresh_loss, InverseDynamics, LatentFuture, Models, SelfModel};
 
 fn i64s(t: &Tensor) -> Vec<i64> {
     Vec::<i64>::try_from(t.flatten(0, -1)).unwrap()
@@ -120,7 +120,7 @@ fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
     for (h, w, pools, top) in [(32, 32, None, 8), (64, 64, None, 8), (128, 170, None, 8 * 2 * 3), (64, 64, Some(4), 8 * 4 * 4)] {
         let vs = tch::nn::VarStore::new(Device::Cpu);
         let channels = [2, 2, 2, 2, 4, 4, 4, 4, 8, 8, 8, 8];
-        let encoder = crate::model::Encoder::new(vs.root(), &channels, 5, h, w, EncoderOptions { max_pools: pools, ..Default::default() });
+        let encoder = crate::Encoder::new(vs.root(), &channels, 5, h, w, EncoderOptions { max_pools: pools, ..Default::default() });
         assert_eq!(encoder.top_dim(), top, "{h}×{w}");
         let frames = Tensor::randint(256, [2, h, w, 3], (Kind::Uint8, Device::Cpu));
         let layers = encoder.forward_all(&frames);

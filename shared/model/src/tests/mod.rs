@@ -10,7 +10,7 @@ use std::path::Path;
 use tch::{Device, Kind, Tensor};
 
 use super::Batch;
-use crate::config::{Config, Variant};
+use protocol::config::{Config, Variant};
 
 /// tch's CPU generator is one per process and the test harness runs tests on many threads, so
 /// every test that draws random numbers holds this lock; seeded tests would not repeat otherwise.
@@ -20,7 +20,7 @@ pub(super) fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
 }
 
 pub(super) fn smoke(variant: Variant) -> Config {
-    let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
+    let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/smoke.toml"));
     let mut config = Config::load(path, &[]).expect("smoke profile loads");
     config.model.variant = variant;
     config

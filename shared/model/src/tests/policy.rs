@@ -3,8 +3,8 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{random_batch, smoke};
-use crate::config::Variant;
-use crate::model::{sample_boltzmann, score_candidates, Decision, Models, Policy, SelfModel};
+use protocol::config::Variant;
+use crate::{sample_boltzmann, score_candidates, Decision, Models, Policy, SelfModel};
 
 #[test]
 fn batched_candidate_scores_equal_separate_calls() {

@@ -3,8 +3,8 @@
 use tch::{Device, Tensor};
 
 use super::{random_batch, smoke, snapshot};
-use crate::config::Variant;
-use crate::model::{Models, Trainer};
+use protocol::config::Variant;
+use crate::{Models, Trainer};
 
 fn grads_vanish(group: &[(String, Tensor)]) -> Result<(), String> {
     for (name, t) in group {
@@ -150,7 +150,7 @@ fn an_update_with_a_non_finite_loss_is_skipped_and_changes_nothing() {
     batch.masked_actions = batch.masked_actions.ones_like() * 3.4e38;
     batch.actions = batch.actions.ones_like() * 3.4e38;
     let skipped = trainer.train_step(&batch).expect_err("a non-finite update must be skipped");
-    assert!(matches!(skipped, crate::model::SkippedUpdate::Loss | crate::model::SkippedUpdate::Gradients), "{skipped:?}");
+    assert!(matches!(skipped, crate::SkippedUpdate::Loss | crate::SkippedUpdate::Gradients), "{skipped:?}");
     assert_eq!(trainer.steps(), steps, "Adam took no step");
     for ((name, a), (_, b)) in snapshot(&trainer.models, "").iter().zip(&before) {
         assert!(a.equal(b), "{name} changed");

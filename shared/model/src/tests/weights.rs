@@ -3,8 +3,8 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke, snapshot};
-use crate::config::{Fusion, Variant};
-use crate::model::{Models, Trainer};
+use protocol::config::{Fusion, Variant};
+use crate::{Models, Trainer};
 use crate::weights::{self, WeightsError};
 
 #[test]
@@ -18,7 +18,7 @@ fn weights_round_trip_gives_identical_outputs() {
     let frames = random_batch(&config, 2).frames.select(0, 0); // [3,H,W,3]
     let (a, b) = (source.encode(&frames), copy.encode(&frames));
     // The smoke profile fuses early, so the WM's per-frame output is the LF latent (wm_top).
-    let top = |e: &crate::model::Encoding| e.wm_top.as_ref().expect("LF-SP carries wm_top").shallow_clone();
+    let top = |e: &crate::Encoding| e.wm_top.as_ref().expect("LF-SP carries wm_top").shallow_clone();
     assert!(max_abs_diff(&top(&a), &top(&b)) > 0.0, "differently seeded models differ");
 
     let bytes = source.weights_to_bytes();
@@ -151,7 +151,7 @@ fn exported_weights_match_pytorch() {
 
 fn exported_weights_match_pytorch_with(fusion: Fusion) {
     let _rng = super::rng_lock();
-    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
     let python = root.join(".venv/bin/python");
     if !python.exists() {
         // In CI (`CI` set, as .ci/run does) a missing venv is a failure, so "N passed" counts only

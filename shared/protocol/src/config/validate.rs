@@ -92,7 +92,7 @@ fn playroom(c: &Config) -> Check {
 fn model(c: &Config) -> Check {
     let m = &c.model;
     let n = m.encoder_channels.len();
-    rule(n >= 2 && n % 2 == 0, "model.encoder_channels", || {
+    rule(n >= 2 && n.is_multiple_of(2), "model.encoder_channels", || {
         format!("must list an even number (≥ 2) of conv layers, one channel count each (paper: 12), got {n}")
     })?;
     for (i, &ch) in m.encoder_channels.iter().enumerate() {
@@ -131,7 +131,7 @@ fn training(c: &Config) -> Check {
     let t = &c.training;
     at_least(t.actors as u64, 1, "training.actors")?;
     at_least(t.batch_size as u64, 1, "training.batch_size")?;
-    rule(t.batch_size % t.actors == 0, "training.batch_size", || {
+    rule(t.batch_size.is_multiple_of(t.actors), "training.batch_size", || {
         format!(
             "must be divisible by training.actors ({}) so every actor contributes equally, got {}",
             t.actors, t.batch_size

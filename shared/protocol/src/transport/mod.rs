@@ -25,6 +25,9 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use crate::wire::{HistorySlice, Preview, PreviewHeader, PreviewLayout, ProgressHeader, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 use crate::Config;
 
+mod ports;
+pub use ports::{ActorPorts, LearnerPorts};
+
 pub type Svc = ipc::Service;
 pub type HistoryPublisher = Publisher<Svc, [u8], SliceHeader>;
 pub type HistorySubscriber = Subscriber<Svc, [u8], SliceHeader>;
@@ -87,7 +90,7 @@ impl Sizes {
             max_nodes: max_actors + SPARE_PORTS + 2,
             history_buffer: config.transport.max_in_flight * config.slices_per_actor() + 1,
             slice_payload: SliceLayout::new(config).payload_len(),
-            progress_len: 2 * max_actors,
+            progress_len: crate::wire::credits::payload_len(max_actors),
             preview_payload: PreviewLayout::new(config).payload_len(),
         }
     }

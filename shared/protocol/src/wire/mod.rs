@@ -12,10 +12,13 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::{Config, GroundTruth};
 
+pub mod credits;
 mod limits;
 mod preview;
+mod stats;
 pub use limits::{SliceLimits, ACTION_TOLERANCE, SHAPES};
 pub use preview::{Preview, PreviewHeader, PreviewLayout};
+pub use stats::PlayStats;
 
 /// Bumped whenever the header or payload layout changes; slices of another version are refused.
 pub const FORMAT_VERSION: u32 = 2;

@@ -1,7 +1,7 @@
 use super::*;
 
 fn smoke() -> Config {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/smoke.toml");
     Config::load(std::path::Path::new(path), &[]).unwrap()
 }
 
