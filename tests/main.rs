@@ -4,6 +4,7 @@
 
 mod campaign;
 mod cli;
+mod fixture;
 mod launcher;
 mod hostile;
 mod network;
