@@ -16,13 +16,14 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use model::{Models, Policy};
+use model::{Encoding, Models, Policy};
 use protocol::transport::{ActorPorts, Transport};
 use protocol::wire::{PlayStats, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 use protocol::Config;
 use tch::Tensor;
 
 use crate::history::History;
+use crate::window::{Acted, Window};
 use crate::playroom::Playroom;
 use crate::stages::{lap, Clock, Stages, Timer};
 
@@ -38,12 +39,10 @@ mod decisions;
 mod preview;
 mod seeds;
 mod weights;
-mod window;
 use credits::Credits;
 use decisions::{Decisions, StateKind};
 use weights::WeightsState;
 use preview::Previews;
-use window::Window;
 
 /// Counters an actor reports with every slice (cumulative since it started).
 #[derive(Debug, Default, Clone, Copy)]
@@ -69,7 +68,7 @@ pub struct ActorLoop {
     pub stats: ActorStats,
     /// Env steps taken by this incarnation.
     step: u64,
-    window: Window,
+    window: Window<Encoding>,
     /// The stage timer: thread CPU seconds in `run`, wall seconds under `actor bench`.
     timer: Option<Timer>,
     /// Seconds of the last contribution spent waiting for a credit (for the timer).
@@ -192,9 +191,8 @@ impl ActorLoop {
         lap(&mut self.timer, |s| &mut s.weights);
 
         // Act on o_t (random until the history holds two frames of this scene).
-        let codes = &self.window.codes;
-        let prev = (codes.len() >= 2).then(|| &codes[codes.len() - 2]);
-        let (action, decision) = self.policy.decide(&self.models, prev, codes.back().expect("o_t encoded"));
+        let (prev, current) = self.window.newest().expect("o_t encoded");
+        let (action, decision) = self.policy.decide(&self.models, prev, current);
         if let Some(d) = decision {
             self.decisions.record(StateKind::of(self.playroom.ground_truth()), &d);
         }
@@ -212,13 +210,17 @@ impl ActorLoop {
             self.preview(&action, decision.map(|d| d.sigma_chosen));
         }
         self.step += 1;
-        self.window.acted(action, physics.masked_action, physics.scene_over);
+        if physics.scene_over {
+            self.window.clear();
+        } else {
+            self.window.acted(Acted { raw: action, masked: physics.masked_action });
+        }
         lap(&mut self.timer, |s| &mut s.history_publish);
 
         // Encode o_{t+1} once; its world-model loss needs two earlier frames of the scene.
         let truth = self.observe();
         lap(&mut self.timer, |s| &mut s.encode);
-        let loss = self.window.loss(&self.models);
+        let loss = self.window.full().map(|(codes, acted)| self.models.step_loss(codes, [&acted[0].masked, &acted[1].masked]));
         lap(&mut self.timer, |s| &mut s.world_model_loss);
         self.history.push_frame(self.step, self.playroom.scene_id(), self.playroom.frame(), truth, loss);
         self.count(&truth);

@@ -8,6 +8,7 @@ pub mod playroom;
 pub mod render;
 pub mod stages;
 pub mod tools;
+pub mod window;
 
 use protocol::ConfigArgs;
 

@@ -5,7 +5,6 @@
 
 use std::collections::BTreeMap;
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use protocol::wire::PlayStats;
@@ -96,16 +95,7 @@ pub fn save(dir: &Path, counters: &Counters, state: &[u8], keep: usize) -> Resul
     bytes.extend_from_slice(&crc.to_le_bytes());
 
     let path = dir.join(file_name(counters.policy_version));
-    let tmp = dir.join(format!(".{}.tmp", file_name(counters.policy_version)));
-    {
-        let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
-        f.write_all(&bytes).map_err(io(&tmp))?;
-        f.sync_all().map_err(io(&tmp))?;
-    }
-    fs::rename(&tmp, &path).map_err(io(&path))?;
-    if let Ok(d) = fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
+    protocol::atomic::write(&path, &bytes).map_err(io(&path))?;
     if keep > 0 {
         for old in list(dir).into_iter().skip(keep) {
             let _ = fs::remove_file(old);

@@ -1,7 +1,6 @@
 //! The learner: assembles batches from live actors, runs the libtorch updates, broadcasts weights,
 //! checkpoints and writes metrics; and `launch`, the supervisor of a whole run.
 
-pub mod atomic;
 pub mod batcher;
 pub mod campaign;
 pub mod checkpoint;

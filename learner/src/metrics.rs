@@ -185,7 +185,7 @@ impl Metrics {
 
     /// Replace status.json atomically with the given row (the launcher's live status).
     pub fn status(&self, r: &Row) -> std::io::Result<()> {
-        crate::atomic::write(&self.status_path, &serde_json::to_vec(r).expect("row serialises"))
+        protocol::atomic::replace(&self.status_path, &serde_json::to_vec(r).expect("row serialises"))
     }
 }
 
@@ -215,17 +215,13 @@ pub fn keep_rows_through(path: &Path, through: u64, header: &[String]) -> std::i
     }
     let wall = header.iter().position(|c| c == "wall_s");
     let last_wall_s = wall.and_then(|w| kept.last()?.get(w)?.parse().ok());
-    let tmp = path.with_extension("csv.tmp");
-    {
-        let mut writer = csv::Writer::from_path(&tmp).map_err(invalid)?;
-        writer.write_record(header).map_err(invalid)?;
-        for row in &kept {
-            writer.write_record(row).map_err(invalid)?;
-        }
-        writer.flush()?;
-        writer.get_ref().sync_all()?;
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    writer.write_record(header).map_err(invalid)?;
+    for row in &kept {
+        writer.write_record(row).map_err(invalid)?;
     }
-    std::fs::rename(&tmp, path)?;
+    let bytes = writer.into_inner().map_err(|e| std::io::Error::other(e.to_string()))?;
+    protocol::atomic::write(path, &bytes)?;
     Ok(last_wall_s)
 }
 

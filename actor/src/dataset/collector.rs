@@ -3,7 +3,7 @@
 use protocol::config::EvaluationConfig;
 use protocol::dataset::SPLITS;
 
-use super::window::{Frame, IdExample};
+use super::example::{Frame, IdExample};
 
 /// The sets, with presence split by label so each half can be filled on its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

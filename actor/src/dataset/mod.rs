@@ -41,7 +41,7 @@
 
 mod collector;
 mod rollout;
-mod window;
+mod example;
 mod writer;
 
 #[cfg(test)]
@@ -55,7 +55,7 @@ use protocol::{Config, ConfigArgs};
 
 pub use collector::{Collected, Collector};
 pub use rollout::Rollout;
-pub use window::{Acted, Frame, IdExample, Window};
+pub use example::{Acted, Frame, IdExample, Window};
 
 use crate::playroom::{N_SHAPES, SHAPE_NAMES};
 

@@ -5,7 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use protocol::config::PlayroomConfig;
 
-use super::window::{Acted, Frame};
+use super::example::{Acted, Frame};
 use crate::playroom::{Playroom, PlayroomError};
 
 /// Nearest agent–object distance of a near start, metres: one agent radius plus the largest shape

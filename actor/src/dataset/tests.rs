@@ -7,7 +7,7 @@ use std::path::Path;
 use protocol::dataset::{IdSet, Labels, SPLITS, SetKind, TransferSet};
 use protocol::{Config, GroundTruth};
 
-use super::window::{Acted, Frame, Window};
+use super::example::{Acted, Frame, Window};
 use crate::playroom::N_SHAPES;
 
 /// The smoke profile; episodes longer than its scenes (64–128 steps), so scene resets happen

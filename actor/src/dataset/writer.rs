@@ -11,7 +11,7 @@ use protocol::Config;
 use protocol::dataset::{self, DatasetError, IdSet, Labels, Manifest, SPLITS, SetKind, TransferSet, TransferSplit};
 
 use super::collector::{Collected, presence_halves, shape_share, split_sizes};
-use super::window::{Frame, IdExample};
+use super::example::{Frame, IdExample};
 
 /// How every set was drawn, for its manifest.
 const GENERATOR: &str = "actor dataset: a uniform random policy in 16 one-object playrooms, one per shape, \

@@ -105,9 +105,7 @@ pub fn replay(args: &ReplayArgs) -> Result<()> {
         cur = encode(&playroom);
     }
     drop(gif);
-    let tmp = args.out.with_extension("gif.tmp");
-    std::fs::write(&tmp, &bytes_out).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    protocol::atomic::write(&args.out, &bytes_out).with_context(|| format!("writing {}", args.out.display()))?;
     println!(
         "{} steps of {} -> {} (play state {:.1}% of the steps)",
         args.steps, config.model.variant, args.out.display(), 100.0 * play_steps as f64 / args.steps as f64

@@ -184,10 +184,7 @@ fn continue_from(source: &Path, dir: &Path) -> Result<()> {
 }
 
 fn copy_atomically(from: &Path, to: &Path) -> Result<()> {
-    let tmp = to.with_file_name(format!(".{}.tmp", to.file_name().unwrap_or_default().to_string_lossy()));
-    std::fs::copy(from, &tmp).with_context(|| format!("copying {} to {}", from.display(), tmp.display()))?;
-    std::fs::File::open(&tmp)?.sync_all()?;
-    std::fs::rename(&tmp, to).with_context(|| format!("renaming {} to {}", tmp.display(), to.display()))
+    protocol::atomic::copy(from, to).with_context(|| format!("copying {} to {}", from.display(), to.display()))
 }
 
 /// Keep only the newest checkpoint of a trained run: what a later session needs to continue it

@@ -54,9 +54,8 @@ fn evaluated_at(dir: &Path) -> Option<u64> {
 
 /// Record that the run's evaluation finished at `policy_version` (atomically: temp file, rename).
 pub fn mark_evaluated(dir: &Path, policy_version: u64) -> std::io::Result<()> {
-    let tmp = dir.join(format!(".{EVALUATED}.tmp"));
-    std::fs::write(&tmp, serde_json::json!({ "policy_version": policy_version }).to_string() + "\n")?;
-    std::fs::rename(tmp, dir.join(EVALUATED))
+    let text = serde_json::json!({ "policy_version": policy_version }).to_string() + "\n";
+    protocol::atomic::write(&dir.join(EVALUATED), text.as_bytes())
 }
 
 /// Updates per second of training in `dir` (its last metrics row: update ÷ wall_s, which continues

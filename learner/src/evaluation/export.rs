@@ -38,9 +38,7 @@ pub fn export(args: &ExportArgs) -> Result<PathBuf> {
     };
     trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
     let out = args.out.clone().unwrap_or_else(|| args.run.run_dir.join(WEIGHTS_FILE));
-    let tmp = out.with_extension("safetensors.tmp");
-    std::fs::write(&tmp, trainer.models.weights_to_bytes()).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &out).with_context(|| format!("renaming {} to {}", tmp.display(), out.display()))?;
+    protocol::atomic::write(&out, &trainer.models.weights_to_bytes()).with_context(|| format!("writing {}", out.display()))?;
     println!("{}: weights of update {} ({}) -> {}", config.model.variant, counters.policy_version, path.display(), out.display());
     Ok(out)
 }

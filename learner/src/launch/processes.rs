@@ -20,7 +20,7 @@ pub struct ProcessStatus {
 
 /// Replace the file atomically (a reader never sees half of it).
 pub fn write(run_dir: &Path, processes: &[ProcessStatus]) -> std::io::Result<()> {
-    crate::atomic::write(&run_dir.join(PROCESSES_JSON), &serde_json::to_vec(processes).expect("statuses serialise"))
+    protocol::atomic::replace(&run_dir.join(PROCESSES_JSON), &serde_json::to_vec(processes).expect("statuses serialise"))
 }
 
 /// The last list written, or none (no launcher, or an unreadable file).

@@ -94,7 +94,7 @@ async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::
     let port = listener.local_addr()?.port();
     let _ = app.hosts.set(server::own_hosts(&watch.address, port));
     let url = watch.url(port);
-    crate::atomic::write(&run_dir.join(URL_FILE), format!("{url}\n").as_bytes()).context("writing watch.url")?;
+    protocol::atomic::replace(&run_dir.join(URL_FILE), format!("{url}\n").as_bytes()).context("writing watch.url")?;
     tracing::info!(%url, token = app.token.is_some(), "the live page is up");
     let stopped = async {
         while !protocol::termination::requested() {

@@ -67,7 +67,7 @@ fn step_loss_ms(config: &Config) -> (f64, f64) {
     let codes: Vec<_> = (0..3).map(|_| models.encode(&frames(config, 1))).collect();
     let a = vec![0.3f32; config.action_dim()];
     let loss = time_ms(50, || {
-        std::hint::black_box(models.step_loss([&codes[0], &codes[1], &codes[2]], [&a, &a], [&a, &a]));
+        std::hint::black_box(models.step_loss([&codes[0], &codes[1], &codes[2]], [&a, &a]));
     });
     let frame = frames(config, 1);
     let encode = time_ms(10, || {

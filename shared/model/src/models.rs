@@ -198,10 +198,9 @@ impl Models {
     /// The actor's world-model loss l_s: for ID variants, L_ID of predicting masked
     /// a_{s−1} from o_{s−2}, o_{s−1}, o_s and masked a_{s−2}; for LF-SP, L_LF of predicting the top
     /// latent of o_s from those of o_{s−2}, o_{s−1} and a_{s−2}, a_{s−1}. `codes` are the encodings of
-    /// o_{s−2}, o_{s−1}, o_s; `actions` and `masked_actions` are [a_{s−2}, a_{s−1}]. The raw actions
-    /// enter no world model (ours, see `LatentFuture`); they are taken so callers need not choose.
-    pub fn step_loss(&self, codes: [&Encoding; 3], actions: [&[f32]; 2], masked_actions: [&[f32]; 2]) -> f32 {
-        let _ = actions;
+    /// o_{s−2}, o_{s−1}, o_s; `masked_actions` are [a_{s−2}, a_{s−1}] as they acted (the raw
+    /// actions enter no world model; ours, see `LatentFuture`).
+    pub fn step_loss(&self, codes: [&Encoding; 3], masked_actions: [&[f32]; 2]) -> f32 {
         tch::no_grad(|| {
             let row = |a: &[f32]| action_row(a, self.device); // [1,A]
             let (a_prev, a_cur) = (row(masked_actions[0]), row(masked_actions[1]));

@@ -2,6 +2,7 @@
 //! wire format and transport, the dataset files, and the small services every binary uses (logging,
 //! progress, scheduling, termination). The bridge links only this; the networks are in `model`.
 
+pub mod atomic;
 pub mod config;
 pub mod dataset;
 pub mod font;

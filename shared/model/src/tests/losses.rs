@@ -100,8 +100,8 @@ fn step_loss_equals_the_batch_loss_of_the_same_window() {
         let batch = random_batch(&config, 1);
         let codes: Vec<_> = (0..3).map(|i| models.encode(&batch.frames.select(1, i))).collect();
         let row = |t: &Tensor, i: i64| Vec::<f32>::try_from(t.select(1, i).flatten(0, -1)).unwrap();
-        let (a, m) = ([row(&batch.actions, 0), row(&batch.actions, 1)], [row(&batch.masked_actions, 0), row(&batch.masked_actions, 1)]);
-        let step = models.step_loss([&codes[0], &codes[1], &codes[2]], [&a[0], &a[1]], [&m[0], &m[1]]);
+        let m = [row(&batch.masked_actions, 0), row(&batch.masked_actions, 1)];
+        let step = models.step_loss([&codes[0], &codes[1], &codes[2]], [&m[0], &m[1]]);
         let losses = tch::no_grad(|| models.batch_losses(&batch));
         let expected = match variant {
             Variant::LfSp => losses.lf.expect("LF-SP has L_LF").double_value(&[0]),

@@ -108,9 +108,7 @@ impl Config {
         let path = run_dir.join(RESOLVED_TOML);
         let write = || -> std::io::Result<()> {
             std::fs::create_dir_all(run_dir)?;
-            let tmp = run_dir.join(format!(".{RESOLVED_TOML}.tmp"));
-            std::fs::write(&tmp, self.to_toml_string())?;
-            std::fs::rename(&tmp, &path)
+            crate::atomic::write(&path, self.to_toml_string().as_bytes())
         };
         write().map_err(|source| ConfigError::Write { path: path.clone(), source })?;
         Ok(path)
