@@ -11,6 +11,9 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 BIN="$ROOT/target/release"
 
+# The profile is --config's alone (default configs/cpu.toml), as it always was for launch.sh; the
+# variable only chooses the default of the binaries run by hand.
+unset PLAYROOM_CONFIG
 # Help needs no set-up once the binaries are built.
 for arg in "$@"; do
   case "$arg" in
@@ -20,7 +23,4 @@ done
 
 scripts/setup.sh --quiet
 source scripts/env.sh
-# The profile is --config's alone (default configs/cpu.toml), as it always was for launch.sh; the
-# variable only chooses the default of the binaries run by hand.
-unset PLAYROOM_CONFIG
 exec "$BIN/learner" launch "$@"

@@ -26,8 +26,6 @@ pub fn smoke_config() -> PathBuf {
     root().join("configs/smoke.toml")
 }
 
-/// Tests that start processes on iceoryx2 run one at a time: they inspect /dev/shm and process
-/// trees, which parallel runs would confuse.
 /// A test whose prerequisite (root, a CLI tool) is missing says so and returns — except in CI
 /// (`CI` set, as `.ci/run` does), where scripts/setup.sh installs every prerequisite and a missing
 /// one is a failure, so that "N passed" there counts only tests that ran.
@@ -36,6 +34,8 @@ pub fn missing_prerequisite(test: &str, why: &str) {
     eprintln!("SKIPPED {test}: {why}");
 }
 
+/// Tests that start processes on iceoryx2 run one at a time: they inspect /dev/shm and process
+/// trees, which parallel runs would confuse.
 pub fn serial() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())

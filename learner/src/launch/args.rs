@@ -27,7 +27,7 @@ Logs: <run-dir>/logs/{learner,actor-K,watch}.log.";
 
 /// Options of `learner launch` (and so of `./launch.sh`).
 #[derive(Debug, Clone, clap::Args)]
-#[command(after_long_help = AFTER_HELP, override_usage = "./launch.sh [OPTIONS]\n       learner launch [OPTIONS]")]
+#[command(after_help = AFTER_HELP, override_usage = "./launch.sh [OPTIONS]\n       learner launch [OPTIONS]")]
 pub struct LaunchArgs {
     #[command(flatten)]
     pub config: ConfigArgs,

@@ -1,6 +1,7 @@
-//! Files that a reader or a crash never sees half of: every run file, checkpoint, figure and
-//! config written in place goes through here. The bytes go to `.<name>.tmp` beside the target,
-//! then a rename puts them in place (atomic within one file system).
+//! Files that a reader or a crash never sees half of: the resolved config, checkpoints, the
+//! trimmed metrics, exports, videos and the live run's status files go through here. The bytes go
+//! to `.<name>.tmp` beside the target, then a rename puts them in place (atomic within one file
+//! system).
 //!
 //! Two strengths: [`write`] syncs the file before the rename, so after a crash the target holds
 //! either the old or the new bytes, never an empty file — for what a run cannot do without (the

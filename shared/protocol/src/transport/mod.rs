@@ -222,7 +222,7 @@ impl Transport {
         let node = NodeBuilder::new()
             .name(&name)
             .config(iceoryx_config())
-            // Termination is judged by shared::termination alone: iceoryx2's own check reads a slot
+            // Termination is judged by crate::termination alone: iceoryx2's own check reads a slot
             // that a later signal overwrites (see there).
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
