@@ -155,7 +155,7 @@ fn a_run_with_c_from_trains_with_the_c_its_twin_proposes_or_says_why_not() {
             assert!(!dir.path().join("campaign/SP").exists(), "SP never trains with another C");
             // A calibration that did separate (as one committed with the twin would be) is used as
             // it is on the next call: not made again, and SP trains with its C.
-            let file = twin.join(learner::evaluation::calibrate::CALIBRATION_JSON);
+            let file = twin.join(learner::run_dir::CALIBRATION_JSON);
             let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
             json["proposal"]["c1"] = serde_json::json!(0.7);
             std::fs::write(&file, json.to_string()).unwrap();

@@ -129,20 +129,15 @@ pub fn alive(pid: u32) -> bool {
         .unwrap_or(false)
 }
 
-/// The rows of metrics.csv as maps from column to value.
-pub fn metrics(run_dir: &Path) -> Vec<std::collections::HashMap<String, String>> {
-    let Ok(text) = std::fs::read_to_string(run_dir.join("metrics.csv")) else { return Vec::new() };
-    let mut lines = text.lines();
-    let Some(header) = lines.next() else { return Vec::new() };
-    let cols: Vec<&str> = header.split(',').collect();
-    lines
-        .filter(|l| l.split(',').count() == cols.len())
-        .map(|l| cols.iter().map(|c| c.to_string()).zip(l.split(',').map(str::to_string)).collect())
-        .collect()
+/// The complete rows of a run's metrics.csv (none while the file is missing), read as the
+/// learner's own tools read it.
+pub fn metrics(run_dir: &Path) -> learner::run_dir::Table {
+    learner::run_dir::Table::read_or_empty(&run_dir.join(learner::run_dir::METRICS_CSV))
 }
 
-pub fn column(rows: &[std::collections::HashMap<String, String>], name: &str) -> Vec<f64> {
-    rows.iter().filter_map(|r| r.get(name)?.parse().ok()).collect()
+/// The finite values of a column, in row order (none if the table lacks the column).
+pub fn column(rows: &learner::run_dir::Table, name: &str) -> Vec<f64> {
+    rows.column(name).unwrap_or_default().iter().copied().filter(|v| v.is_finite()).collect()
 }
 
 /// iceoryx2 files in /dev/shm.

@@ -16,7 +16,7 @@ use anyhow::{Context, Result};
 use protocol::Config;
 use tokio::signal::unix::{signal, SignalKind};
 
-use crate::run_dir::{self, RunDirError, Start};
+use crate::run_dir::{self, col, RunDirError, Start};
 pub use args::{Host, LaunchArgs};
 use process::{Proc, GIVE_UP_AFTER, QUICK_DEATH};
 
@@ -39,7 +39,7 @@ pub fn launch(args: &LaunchArgs) -> Result<()> {
     let run_dir = args.run_dir.clone().unwrap_or_else(|| {
         PathBuf::from(format!("runs/{}-{}", config.profile, config.model.variant.name().to_lowercase()))
     });
-    let logs = run_dir.join("logs");
+    let logs = run_dir::logs(&run_dir);
     // Before anything is written: a refused start leaves the directory as it was. With --fresh the
     // old run is moved aside here and the learner starts with neither flag in the emptied directory.
     if let Some(aside) = run_dir::prepare(&run_dir, &config, Start::from_flags(args.resume, args.fresh)).map_err(RunDirError::into_anyhow)? {
@@ -82,11 +82,11 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     let learner_exe = std::env::current_exe()?;
     let actor_exe = sibling("actor")?;
     let bridge_exe = if plan.bridge.is_some() { Some(sibling("bridge")?) } else { None };
-    let url_file = run_dir.join(crate::watch::URL_FILE);
+    let url_file = run_dir.join(run_dir::WATCH_URL);
     let _ = std::fs::remove_file(&url_file); // an earlier run's page; this one writes its own
     let mut printed_url = String::new();
     let cfg = resolved.display().to_string();
-    let proc = |name: String, args: Vec<String>| Proc::new(name.clone(), args, logs.join(format!("{name}.log")));
+    let proc = |name: String, args: Vec<String>| Proc::new(name.clone(), args, logs.join(run_dir::log_file(&name)));
     let mut learner = plan.learner.then(|| {
         let mut args = vec!["run".into(), "--config".into(), cfg.clone(), "--run-dir".into(), run_dir.display().to_string()];
         if plan.resume {
@@ -283,13 +283,13 @@ impl StatusLine {
 
 fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> StatusLine {
     let status: Option<serde_json::Value> =
-        std::fs::read(run_dir.join(crate::metrics::STATUS_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok());
+        std::fs::read(run_dir.join(run_dir::STATUS_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok());
     let get = |k: &str| status.as_ref().and_then(|s| s.get(k)).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
     let text = format!(
         "updates {:.0} | {:.2} upd/s | {:.0} env steps/s | play {:.1}% | loss_id {:.3} | actors {alive}/{total} alive, {restarts} restarts",
-        get("update"), get("updates_per_s"), get("env_steps_per_s"), 100.0 * get("play_frequency"), get("loss_id")
+        get(col::UPDATE), get(col::UPDATES_PER_S), get(col::ENV_STEPS_PER_S), 100.0 * get(col::PLAY_FREQUENCY), get(col::LOSS_ID)
     );
-    let update = get("update");
+    let update = get(col::UPDATE);
     StatusLine { text, update: if update.is_finite() { update as u64 } else { 0 } }
 }
 

@@ -28,7 +28,8 @@ use protocol::Config;
 use crate::batcher::{to_batch, Accepted, Batcher, Refused};
 use crate::evaluation::calibrate::LossLog;
 use crate::checkpoint::{self, Counters};
-use crate::metrics::{Metrics, Row};
+use crate::metrics::Metrics;
+use crate::run_dir::{self, MetricsRow as Row};
 use crate::evaluation::validation::{self, Validator};
 
 /// Models, optimiser and counters: what a checkpoint holds.
@@ -126,7 +127,7 @@ impl Learner {
             profile: config.profile.clone(),
             ..Counters::default()
         };
-        if resume && let Some(c) = resume_from(&run_dir.join("checkpoints"), &mut trainer, &counters.variant)? {
+        if resume && let Some(c) = resume_from(&run_dir::checkpoints(&run_dir), &mut trainer, &counters.variant)? {
             counters = c;
         }
         let transport = Transport::open(&config, "learner").context("opening iceoryx2 services")?;
@@ -426,7 +427,7 @@ impl Learner {
         self.sync_counters();
         let state = self.state.trainer.state_to_bytes();
         let keep = self.config.training.keep_checkpoints;
-        let path = checkpoint::save(&self.run_dir.join("checkpoints"), &self.state.counters, &state, keep)?;
+        let path = checkpoint::save(&run_dir::checkpoints(&self.run_dir), &self.state.counters, &state, keep)?;
         self.last_checkpoint = Instant::now();
         tracing::debug!(path = %path.display(), "checkpoint written");
         Ok(())

@@ -54,7 +54,7 @@ pub struct EvalArgs {
 impl EvalArgs {
     /// The config to evaluate with: --config or the run's resolved config, with --set applied.
     pub fn load_config(&self) -> Result<protocol::Config, protocol::ConfigError> {
-        let path = self.config.clone().unwrap_or_else(|| self.run_dir.join("config.toml"));
+        let path = self.config.clone().unwrap_or_else(|| run_dir::config_toml(&self.run_dir));
         protocol::Config::load(&path, &self.sets)
     }
 }

@@ -2,7 +2,6 @@
 //! random bytes. Before, these made actors exit or panic in the Boltzmann sampling; now every actor
 //! refuses each one, acts on with the weights it has, and the run goes on.
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use model::Models;
@@ -35,10 +34,6 @@ fn wait_for_refusals(run: &Path, version: u64, reason: &str) {
         let line = refusal(run, k, version).unwrap();
         assert!(line.contains(reason), "actor-{k} refused v{version} without saying why (`{reason}`): {line}");
     }
-}
-
-fn finite(row: &HashMap<String, String>, column: &str) -> bool {
-    row.get(column).and_then(|v| v.parse::<f64>().ok()).is_some_and(f64::is_finite)
 }
 
 #[test]
@@ -97,15 +92,15 @@ fn bad_weight_blobs_are_refused_by_every_actor_and_the_run_goes_on() {
     assert_no_crash(&run, ACTORS);
     assert_eq!(child_pids(launcher.0.id()), pids, "a process of the run died or was restarted");
     let rows = metrics(&run);
-    for (i, row) in rows.iter().enumerate() {
-        assert!(finite(row, "loss_id") && finite(row, "loss_sm"), "update {}: a loss is not finite: {row:?}", i + 1);
+    for i in 0..rows.len() {
+        assert!(rows.get(i, "loss_id").is_some() && rows.get(i, "loss_sm").is_some(), "update {}: a loss is not finite", i + 1);
     }
-    let alive = column(&rows[before..], "actors_alive");
+    let alive = column(&rows.tail(rows.len() - before), "actors_alive");
     assert!(alive.len() >= 20 && alive.iter().all(|&a| a == f64::from(ACTORS)), "actors_alive after the blobs: {alive:?}");
     // Actors acting with NaN weights would send NaN losses, which the learner refuses.
     assert_eq!(column(&rows, "slices_refused").last().copied(), Some(refused_slices), "actors sent slices the learner refused");
     // And they kept taking the learner's own broadcasts: no refused version blocked them.
-    let lag = column(&rows[rows.len() - 5..], "policy_lag_max");
+    let lag = column(&rows.tail(5), "policy_lag_max");
     assert!(lag.iter().all(|&l| l <= 5.0), "actors fell behind the learner's weights: policy_lag_max {lag:?}");
 
     signal(launcher.0.id(), "TERM");

@@ -13,9 +13,7 @@ use crate::playroom::N_SHAPES;
 /// The smoke profile; episodes longer than its scenes (64–128 steps), so scene resets happen
 /// inside episodes and the window rule is exercised.
 fn smoke(seed: u64) -> Config {
-    let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-    let sets = [format!("evaluation.dataset_seed={seed}"), "evaluation.dataset_episode_steps=150".to_string()];
-    Config::load(path, &sets).expect("smoke profile loads")
+    protocol::testing::smoke(&[format!("evaluation.dataset_seed={seed}").as_str(), "evaluation.dataset_episode_steps=150"])
 }
 
 fn generated(seed: u64) -> (tempfile::TempDir, Config) {

@@ -54,7 +54,7 @@ fn manifest(config: &Config, kind: SetKind, count: usize, splits: Vec<(String, u
         image_height: config.playroom.image_height,
         image_width: config.playroom.image_width,
         frames_per_example: f,
-        action_dim: crate::playroom::action::action_dim(1),
+        action_dim: protocol::wire::ActionLayout::new(1).dim(),
         count,
         seed: config.evaluation.dataset_seed,
         splits,

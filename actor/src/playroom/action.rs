@@ -1,15 +1,7 @@
-//! The action vector's layout: a[0] forward speed, a[1] yaw rate, then per object slot
-//! force (3) and torque (3) on world axes; the slot assignment; and the masked action.
+//! What the playroom does with an action vector (its layout is `protocol::wire::ActionLayout`):
+//! clamping, the slot assignment, and the masked action.
 
-/// Ego-motion entries before the first slot.
-pub const EGO: usize = 2;
-/// Entries per object slot: force (x, y, z), torque (x, y, z).
-pub const PER_SLOT: usize = 6;
-
-/// Action length for `n_slots` object slots.
-pub fn action_dim(n_slots: usize) -> usize {
-    EGO + PER_SLOT * n_slots
-}
+use protocol::wire::ActionLayout;
 
 /// Clamp every entry into [−1, 1]; NaN becomes 0 so a bad policy output cannot poison physics.
 pub fn clamp_action(action: &[f32]) -> Vec<f32> {
@@ -32,9 +24,9 @@ pub fn assign_slots(actionable: &[(usize, [f32; 2])]) -> Vec<usize> {
 pub fn masked_action(clamped: &[f32], filled_slots: usize, blocked: bool) -> Vec<f32> {
     let mut masked = clamped.to_vec();
     if blocked {
-        masked[0] = 0.0;
+        masked[ActionLayout::FORWARD] = 0.0;
     }
-    for v in masked.iter_mut().skip(EGO + PER_SLOT * filled_slots) {
+    for v in masked.iter_mut().skip(ActionLayout::slot_start(filled_slots)) {
         *v = 0.0;
     }
     masked

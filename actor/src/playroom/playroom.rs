@@ -6,9 +6,10 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Mat4, Vec3};
 use rapier3d::math::Pose;
 use protocol::config::PlayroomConfig;
+use protocol::wire::ActionLayout;
 use protocol::{GroundTruth, MAX_OBJECTS, ObjectTruth};
 
-use super::action::{self, EGO, PER_SLOT};
+use super::action;
 use super::agent::{Agent, Move};
 use super::room::Room;
 use super::scene::Scene;
@@ -102,7 +103,7 @@ impl Playroom {
 
     /// Length of an action: 2 + 6 × n_objects.
     pub fn action_dim(&self) -> usize {
-        action::action_dim(self.cfg.n_objects)
+        ActionLayout::new(self.cfg.n_objects).dim()
     }
 
     /// The current observation: RGB u8, H×W×3, row-major, top row first.
@@ -166,14 +167,15 @@ impl Playroom {
         let a = action::clamp_action(action);
         let slots = self.slots();
         for (slot, &object) in slots.iter().enumerate() {
-            let push = &a[EGO + PER_SLOT * slot..][..PER_SLOT];
-            let force = Vec3::new(push[0], push[1], push[2]) * self.cfg.f_max;
-            let torque = Vec3::new(push[3], push[4], push[5]) * self.cfg.tau_max;
+            let push = &a[ActionLayout::slot(slot)];
+            let (f, t) = (&push[ActionLayout::FORCE], &push[ActionLayout::TORQUE]);
+            let force = Vec3::new(f[0], f[1], f[2]) * self.cfg.f_max;
+            let torque = Vec3::new(t[0], t[1], t[2]) * self.cfg.tau_max;
             self.room.set_push(object, force, torque);
         }
         let dt = self.cfg.step_seconds / self.cfg.substeps as f32;
-        let speed = a[0] * self.cfg.v_max;
-        let yaw_rate = a[1] * self.cfg.omega_max_deg.to_radians();
+        let speed = a[ActionLayout::FORWARD] * self.cfg.v_max;
+        let yaw_rate = a[ActionLayout::YAW] * self.cfg.omega_max_deg.to_radians();
         let mut total = Move { commanded: 0.0, achieved: 0.0 };
         for _ in 0..self.cfg.substeps {
             let m = self.agent.advance(&self.cfg, speed, yaw_rate, dt);

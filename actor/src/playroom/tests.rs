@@ -3,7 +3,6 @@
 //! ground truth says.
 
 use std::f32::consts::{FRAC_PI_2, PI};
-use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -16,8 +15,7 @@ use super::{Playroom, SHAPE_NAMES, ShapeMesh};
 const CUBE: usize = 4;
 
 fn smoke() -> PlayroomConfig {
-    let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-    protocol::Config::load(path, &[]).expect("smoke profile loads").playroom
+    protocol::testing::smoke(&[]).playroom
 }
 
 fn playroom(cfg: &PlayroomConfig, seed: u64, shape: Option<usize>) -> Playroom {

@@ -146,8 +146,8 @@ mod tests {
 
     #[test]
     fn a_replay_writes_a_gif_of_every_kept_step_and_refuses_another_extension() {
-        let smoke = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        let config = protocol::Config::load(&smoke, &[]).unwrap();
+        let smoke = protocol::testing::profile_path("smoke");
+        let config = protocol::testing::smoke(&[]);
         let dir = tempfile::tempdir().unwrap();
         let weights = dir.path().join("w.safetensors");
         std::fs::write(&weights, Models::new(&config, tch::Device::Cpu).weights_to_bytes()).unwrap();

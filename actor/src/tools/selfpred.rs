@@ -20,7 +20,7 @@ use serde::Serialize;
 use protocol::config::PlayroomConfig;
 use model::maps::{axis_value, cell_of, SelfPredMaps, FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, YAW};
 use model::{Encoding, Policy};
-use protocol::{ConfigArgs, GroundTruth};
+use protocol::{run_dir, ConfigArgs, GroundTruth};
 use tch::Tensor;
 
 use super::canvas::{self, drawn, Area, PlanView};
@@ -217,7 +217,7 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
     let mut summary = Vec::with_capacity(shots.len());
     for (step, shot) in shots.iter().enumerate() {
         if !args.figure5_only {
-            let path = args.out.join(format!("step_{step:04}.png"));
+            let path = args.out.join(run_dir::selfpred_step_png(step));
             step_figure(shot, (h, w), g, top)?.save(&path).with_context(|| format!("writing {}", path.display()))?;
         }
         let stats = |v: &[f32]| (v.iter().copied().fold(0.0, f32::max), v.iter().sum::<f32>() / v.len() as f32);
@@ -227,13 +227,13 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
     if args.figure5_only {
         // One step's maps all the same, for a reader: the first play state if there is one.
         let example = shots.iter().find(|s| s.truth.is_play_state()).unwrap_or(&shots[shots.len() - 1]);
-        let path = args.out.join("example.png");
+        let path = args.out.join(run_dir::SELFPRED_EXAMPLE_PNG);
         step_figure(example, (h, w), g, top)?.save(&path).with_context(|| format!("writing {}", path.display()))?;
     }
     let every = (shots.len() / 8).max(1);
-    let fig5 = args.out.join("figure5.png");
+    let fig5 = args.out.join(run_dir::SELFPRED_FIGURE5_PNG);
     figure5(&shots, p, g, top, every)?.save(&fig5).with_context(|| format!("writing {}", fig5.display()))?;
-    let maps = args.out.join("maps.json");
+    let maps = args.out.join(run_dir::SELFPRED_MAPS_JSON);
     std::fs::write(&maps, serde_json::to_string_pretty(&summary)?).with_context(|| format!("writing {}", maps.display()))?;
     println!(
         "{} steps -> {} (frame | σ over forward speed × yaw rate | σ over force z × force x on slot 0; colour scale 0..{top:.3}) and {}",
@@ -251,8 +251,8 @@ mod tests {
 
     #[test]
     fn a_rollout_writes_one_map_per_step_with_two_frames_and_refuses_foreign_weights() {
-        let smoke = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        let config = protocol::Config::load(&smoke, &[]).unwrap();
+        let smoke = protocol::testing::profile_path("smoke");
+        let config = protocol::testing::smoke(&[]);
         let dir = tempfile::tempdir().unwrap();
         let weights = dir.path().join("w.safetensors");
         std::fs::write(&weights, Models::new(&config, tch::Device::Cpu).weights_to_bytes()).unwrap();

@@ -41,8 +41,7 @@ mod tests {
 
     #[test]
     fn the_stages_of_the_real_step_add_up_and_the_actor_never_waits() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
-        let config = Config::load(std::path::Path::new(path), &[]).unwrap();
+        let config = protocol::testing::smoke(&[]);
         let stages = run(&config, 30).unwrap();
         assert_eq!(stages.steps, 30);
         assert_eq!(stages.credit_wait, 0.0, "the bench hands back every credit");

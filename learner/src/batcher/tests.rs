@@ -3,8 +3,7 @@ use protocol::GroundTruth;
 
 /// The smoke profile: 4 actors, batch 8 (2 slices per actor), gather 3, horizon 5, 16 actor slots.
 fn config(sets: &[&str]) -> Config {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
-    Config::load(std::path::Path::new(path), &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap()
+    protocol::testing::smoke(sets)
 }
 
 /// A slice as an honest actor sends it: contribution `c`, taken after (c + 1) × 3 env steps.

@@ -25,13 +25,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
+use crate::run_dir;
+
 pub use plan::{CFrom, LoadedPlan, Plan, PlanError, RunPlan};
 pub use progress::RunState;
-
-/// A trained agent's video (`actor replay`) in its run directory; the report links it.
-pub const REPLAY_GIF: &str = "replay.gif";
-/// A trained agent's self-prediction maps (`actor selfpred`): figure5.png and maps.json.
-pub const SELFPRED_DIR: &str = "selfpred";
 
 #[derive(Debug, clap::Args)]
 pub struct CampaignArgs {
@@ -74,7 +71,7 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
         let mut made = false;
         for run in &plan.plan.runs {
             let (dir, state) = (plan.run_dir(run), RunState::read(&plan, run));
-            if state.evaluated && !dir.join(REPLAY_GIF).exists() && !steps.should_stop() {
+            if state.evaluated && !dir.join(run_dir::REPLAY_GIF).exists() && !steps.should_stop() {
                 println!("==> a video and the Figure 5 view of {}", run.name);
                 match steps.views(&dir, &run.name, state.done) {
                     Ok(()) => made = true,
@@ -111,7 +108,7 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
                 return stopped(&states(), &failed);
             }
             if state.done <= before && !state.trained() {
-                bail!("{}: `learner launch` ended without progress ({} updates); see {}", run.name, state.done, dir.join("logs").display());
+                bail!("{}: `learner launch` ended without progress ({} updates); see {}", run.name, state.done, run_dir::logs(&dir).display());
             }
         }
         if !args.skip_eval && !state.evaluated {
@@ -130,8 +127,8 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
                 failed.push(format!("{}: {e:#}", run.name));
                 continue;
             }
-            prune_to_newest(&dir.join("checkpoints"));
-            progress::mark_evaluated(&dir, state.done).with_context(|| format!("writing {}", dir.join(progress::EVALUATED).display()))?;
+            prune_to_newest(&run_dir::checkpoints(&dir));
+            progress::mark_evaluated(&dir, state.done).with_context(|| format!("writing {}", dir.join(run_dir::EVALUATED_JSON).display()))?;
             // After the mark: a failed video is made again by the next call's first pass, without
             // probing the run again.
             if let Err(e) = steps.views(&dir, &run.name, state.done) {
@@ -170,15 +167,15 @@ fn evaluations_failed(failed: &[String]) -> Result<()> {
 /// every copy is atomic, so an interruption leaves `dir` without a checkpoint and the next call
 /// copies again.
 fn continue_from(source: &Path, dir: &Path) -> Result<()> {
-    let checkpoint = crate::checkpoint::list(&source.join("checkpoints")).into_iter().next().context("it has no checkpoint")?;
-    std::fs::create_dir_all(dir.join("checkpoints"))?;
-    for name in [protocol::config::RESOLVED_TOML, crate::metrics::CSV, crate::evaluation::validation::CSV] {
+    let checkpoint = crate::checkpoint::list(&run_dir::checkpoints(source)).into_iter().next().context("it has no checkpoint")?;
+    std::fs::create_dir_all(run_dir::checkpoints(dir))?;
+    for name in [run_dir::CONFIG_TOML, run_dir::METRICS_CSV, run_dir::VALIDATION_CSV] {
         if source.join(name).exists() {
             copy_atomically(&source.join(name), &dir.join(name))?;
         }
     }
     let name = checkpoint.file_name().context("a checkpoint file name")?;
-    copy_atomically(&checkpoint, &dir.join("checkpoints").join(name))?;
+    copy_atomically(&checkpoint, &run_dir::checkpoints(dir).join(name))?;
     println!("==> {} starts from {}", dir.display(), checkpoint.display());
     Ok(())
 }
@@ -231,7 +228,7 @@ impl Steps {
     fn train(&self, plan: &LoadedPlan, sets: &[String], config: &protocol::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
         let mut cmd = Command::new(&self.exe);
         cmd.arg("launch").arg("--config").arg(&plan.plan.config).arg("--run-dir").arg(dir);
-        if crate::run_dir::holds_run(dir).map_err(|e| anyhow::anyhow!("{e}"))?.is_some() {
+        if run_dir::holds_run(dir).map_err(|e| anyhow::anyhow!("{e}"))?.is_some() {
             cmd.arg("--resume");
         }
         for set in sets {
@@ -268,7 +265,7 @@ impl Steps {
             format!(
                 "c_from: the ego-motion and play losses of `{}` overlap, so the rule proposes no C (see {}); give this run a C with set = [\"policy.loss_bins=[...]\"] instead",
                 from.run,
-                dir.join(crate::evaluation::calibrate::CALIBRATION_JSON).display()
+                dir.join(run_dir::CALIBRATION_JSON).display()
             )
         })
     }
@@ -290,7 +287,7 @@ impl Steps {
     /// maps with the Figure 5 view (`actor selfpred`), both from the exported final weights.
     fn views(&self, dir: &Path, name: &str, updates: u64) -> Result<()> {
         let actor = self.exe.with_file_name("actor");
-        let (config, weights) = (dir.join(protocol::config::RESOLVED_TOML), dir.join(crate::evaluation::export::WEIGHTS_FILE));
+        let (config, weights) = (run_dir::config_toml(dir), dir.join(run_dir::WEIGHTS_SAFETENSORS));
         if !weights.exists() {
             // Exports are not committed; the final checkpoint is.
             let mut cmd = Command::new(&self.exe);
@@ -298,11 +295,11 @@ impl Steps {
             self.wait(spawn(cmd).context("starting `learner export`")?, "export")?;
         }
         let mut cmd = Command::new(&actor);
-        cmd.arg("replay").arg("--config").arg(&config).arg("--weights").arg(&weights).arg("--out").arg(dir.join(REPLAY_GIF));
+        cmd.arg("replay").arg("--config").arg(&config).arg("--weights").arg(&weights).arg("--out").arg(dir.join(run_dir::REPLAY_GIF));
         cmd.arg("--label").arg(format!("{name}, update {updates}"));
         self.wait(spawn(cmd).context("starting `actor replay`")?, "actor replay")?;
         let mut cmd = Command::new(&actor);
-        cmd.arg("selfpred").arg("--config").arg(&config).arg("--weights").arg(&weights).arg("--out").arg(dir.join(SELFPRED_DIR));
+        cmd.arg("selfpred").arg("--config").arg(&config).arg("--weights").arg(&weights).arg("--out").arg(dir.join(run_dir::SELFPRED_DIR));
         cmd.args(["--steps", "200", "--figure5-only"]);
         self.wait(spawn(cmd).context("starting `actor selfpred`")?, "actor selfpred")
     }
@@ -310,13 +307,13 @@ impl Steps {
     /// Draw the curves of every run that has trained (seeds around their means) and write the report.
     fn report(&self, plan: &LoadedPlan) -> Result<()> {
         let dirs: Vec<PathBuf> =
-            plan.plan.runs.iter().filter(|r| r.table).map(|r| plan.run_dir(r)).filter(|d| d.join(crate::metrics::CSV).exists()).collect();
+            plan.plan.runs.iter().filter(|r| r.table).map(|r| plan.run_dir(r)).filter(|d| d.join(run_dir::METRICS_CSV).exists()).collect();
         if dirs.is_empty() {
             return Ok(());
         }
         let out = plan.path.parent().unwrap_or(Path::new(".")).join(&plan.plan.runs_dir);
         let mut cmd = Command::new(&self.exe);
-        cmd.arg("plot").arg("--out").arg(out.join("figures"));
+        cmd.arg("plot").arg("--out").arg(out.join(crate::evaluation::report::FIGURES_DIR));
         for d in &dirs {
             cmd.arg("--run-dir").arg(d);
         }

@@ -233,7 +233,7 @@ mod tests {
     fn write_plan(body: &str) -> (tempfile::TempDir, PathBuf) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("campaign.toml");
-        let profile = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
+        let profile = protocol::testing::profile_path("smoke");
         std::fs::write(&path, format!("config = {profile:?}\nruns_dir = \"campaign\"\n{body}")).unwrap();
         (dir, path)
     }

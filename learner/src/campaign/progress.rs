@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::plan::{LoadedPlan, RunPlan};
 use crate::checkpoint;
+use crate::run_dir;
 
 /// One run's standing.
 #[derive(Debug, Clone)]
@@ -24,7 +25,7 @@ pub struct RunState {
 impl RunState {
     pub fn read(plan: &LoadedPlan, run: &RunPlan) -> RunState {
         let dir = plan.run_dir(run);
-        let done = checkpoint::list(&dir.join("checkpoints")).first().and_then(|p| checkpoint::version_of(p)).unwrap_or(0);
+        let done = checkpoint::list(&run_dir::checkpoints(&dir)).first().and_then(|p| checkpoint::version_of(p)).unwrap_or(0);
         RunState { name: run.name.clone(), target: run.updates, done, rate: rate(&dir), evaluated: evaluated_at(&dir) == Some(done) && done > 0, dir }
     }
 
@@ -42,30 +43,28 @@ impl RunState {
     }
 }
 
-/// The file a run's evaluation writes last, naming the checkpoint it evaluated: a step that failed
-/// or was interrupted before it leaves the run to evaluate again. Committed with the run.
-pub const EVALUATED: &str = "evaluated.json";
+// evaluated.json is the file a run's evaluation writes last, naming the checkpoint it evaluated: a
+// step that failed or was interrupted before it leaves the run to evaluate again. Committed with
+// the run.
 
 /// The policy_version the run's last finished evaluation was made from.
 fn evaluated_at(dir: &Path) -> Option<u64> {
-    let text = std::fs::read_to_string(dir.join(EVALUATED)).ok()?;
+    let text = std::fs::read_to_string(dir.join(run_dir::EVALUATED_JSON)).ok()?;
     serde_json::from_str::<serde_json::Value>(&text).ok()?.get("policy_version")?.as_u64()
 }
 
 /// Record that the run's evaluation finished at `policy_version` (atomically: temp file, rename).
 pub fn mark_evaluated(dir: &Path, policy_version: u64) -> std::io::Result<()> {
     let text = serde_json::json!({ "policy_version": policy_version }).to_string() + "\n";
-    protocol::atomic::write(&dir.join(EVALUATED), text.as_bytes())
+    protocol::atomic::write(&dir.join(run_dir::EVALUATED_JSON), text.as_bytes())
 }
 
 /// Updates per second of training in `dir` (its last metrics row: update ÷ wall_s, which continues
 /// across resumes).
 fn rate(dir: &Path) -> Option<f64> {
-    let mut reader = csv::Reader::from_path(dir.join(crate::metrics::CSV)).ok()?;
-    let headers = reader.headers().ok()?.clone();
-    let (u, w) = (headers.iter().position(|h| h == "update")?, headers.iter().position(|h| h == "wall_s")?);
-    let last = reader.records().filter_map(Result::ok).last()?;
-    let (update, wall): (f64, f64) = (last.get(u)?.parse().ok()?, last.get(w)?.parse().ok()?);
+    let metrics = run_dir::Table::read(&dir.join(run_dir::METRICS_CSV)).ok()?;
+    let last = metrics.len().checked_sub(1)?;
+    let (update, wall) = (metrics.get(last, run_dir::col::UPDATE)?, metrics.get(last, run_dir::col::WALL_S)?);
     (wall > 60.0 && update > 0.0).then_some(update / wall)
 }
 

@@ -10,36 +10,26 @@
 //! and the 5th percentile of play losses — or says that they overlap.
 
 use std::collections::HashSet;
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use serde::Serialize;
 use protocol::wire::{HistorySlice, SliceHeader, SliceLayout};
 
-const LOSSES_CSV: &str = "losses.csv";
-/// What `learner calibrate` writes into the run directory it read.
-pub const CALIBRATION_JSON: &str = "calibration.json";
-const HEADER: &str = "actor,incarnation,step,policy_version,loss,play";
+use crate::run_dir::{self, LossRow};
+
 /// The paper's 2-object ID-SP bins {0.28, 0.44, 0.59} as multiples of their first: how |C| = 3 spreads.
 const PAPER_SPREAD: [f64; 3] = [1.0, 0.44 / 0.28, 0.59 / 0.28];
 
 /// `losses.csv` of a run directory, appended to (a resumed run continues it).
 pub struct LossLog {
-    csv: BufWriter<File>,
+    csv: run_dir::Appender,
 }
 
 impl LossLog {
-    pub fn open(run_dir: &Path) -> std::io::Result<LossLog> {
-        std::fs::create_dir_all(run_dir)?;
-        let path = run_dir.join(LOSSES_CSV);
-        let fresh = !path.exists() || std::fs::metadata(&path)?.len() == 0;
-        let mut csv = BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(&path)?);
-        if fresh {
-            writeln!(csv, "{HEADER}")?;
-        }
-        Ok(LossLog { csv })
+    pub fn open(dir: &Path) -> std::io::Result<LossLog> {
+        std::fs::create_dir_all(dir)?;
+        Ok(LossLog { csv: run_dir::Appender::open(&dir.join(run_dir::LOSSES_CSV), LossRow::COLUMNS)? })
     }
 
     /// One accepted slice: its l_{t+1} and whether o_t is a play state. A slice that does not decode
@@ -47,7 +37,15 @@ impl LossLog {
     pub fn record(&mut self, header: &SliceHeader, payload: &[u8], layout: &SliceLayout) -> std::io::Result<()> {
         let Ok(slice) = HistorySlice::decode(header, payload, layout, usize::MAX) else { return Ok(()) };
         let (Some(loss), play) = (slice.losses.first(), slice.truth[1].is_play_state()) else { return Ok(()) };
-        writeln!(self.csv, "{},{},{},{},{loss},{}", header.actor_id, header.incarnation, header.step, header.policy_version, u8::from(play))
+        let row = LossRow {
+            actor: header.actor_id,
+            incarnation: header.incarnation,
+            step: header.step,
+            policy_version: header.policy_version,
+            loss: f64::from(*loss),
+            play: u8::from(play),
+        };
+        self.csv.append(row.cells())
     }
 }
 
@@ -255,30 +253,22 @@ fn split<'a>(records: impl IntoIterator<Item = &'a Record>) -> (Vec<f64>, Vec<f6
     (ego, play)
 }
 
-/// The steps of `losses.csv`, each once, in file order.
+/// The steps of `losses.csv`, each once, in file order. A run still writing (or one killed
+/// mid-line) leaves an unterminated last line: not a row yet.
 pub fn read_records(path: &Path, min_policy_version: u64) -> Result<Vec<Record>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {} (record it with --set evaluation.record_losses=true)", path.display()))?;
-    // A run still writing (or one killed mid-line) leaves an unterminated last line: not a row yet.
-    let complete = match text.rfind('\n') {
-        Some(end) if end + 1 < text.len() => {
-            tracing::warn!(path = %path.display(), "skipping the unterminated last line (a run still writing?)");
-            &text[..=end]
-        }
-        _ => text.as_str(),
-    };
-    let mut lines = complete.lines();
-    anyhow::ensure!(lines.next() == Some(HEADER), "{} does not start with `{HEADER}`", path.display());
-    let (mut seen, mut records) = (HashSet::new(), Vec::new());
-    for (i, line) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
-        let f: Vec<&str> = line.split(',').collect();
-        let parse = |k: usize| f.get(k).and_then(|s| s.parse::<f64>().ok()).with_context(|| format!("{} line {}: `{line}`", path.display(), i + 2));
-        let version = parse(3)? as u64;
-        if version < min_policy_version || !seen.insert((f[0].to_string(), f[1].to_string(), f[2].to_string())) {
-            continue;
-        }
-        records.push(Record { policy_version: version, loss: parse(4)?, play: parse(5)? != 0.0 });
+    let (rows, header, bad) = run_dir::table::rows::<LossRow>(path)
+        .with_context(|| format!("reading {} (record it with --set evaluation.record_losses=true)", path.display()))?;
+    let columns = LossRow::COLUMNS.join(",");
+    anyhow::ensure!(header.iter().eq(LossRow::COLUMNS.iter().copied()), "{} does not start with `{columns}`", path.display());
+    if let Some(line) = bad.first() {
+        anyhow::bail!("{} line {line}: not a `{columns}` row ({} such lines)", path.display(), bad.len());
     }
-    Ok(records)
+    let mut seen = HashSet::new();
+    Ok(rows
+        .into_iter()
+        .filter(|r| r.policy_version >= min_policy_version && seen.insert((r.actor, r.incarnation, r.step)))
+        .map(|r| Record { policy_version: r.policy_version, loss: r.loss, play: r.play != 0 })
+        .collect())
 }
 
 /// Both distributions as one text histogram (shares of each, so unequal counts compare).
@@ -312,13 +302,13 @@ pub fn histogram(ego: &[f64], play: &[f64], bins: usize) -> String {
 /// Entry point of `learner calibrate`.
 pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     anyhow::ensure!(args.tail > 0.0 && args.tail < 0.5, "--tail must lie in (0, 0.5)");
-    let records = read_records(&args.run_dir.join(LOSSES_CSV), args.min_policy_version)?;
+    let records = read_records(&args.run_dir.join(run_dir::LOSSES_CSV), args.min_policy_version)?;
     let (mut ego, mut play) = split(&records);
     ego.sort_by(f64::total_cmp);
     play.sort_by(f64::total_cmp);
     let proposal = propose(&ego, &play, args.tail);
     let (bins, windows) = if args.windows > 0 {
-        let config = args.run_dir.join("config.toml");
+        let config = run_dir::config_toml(&args.run_dir);
         let bins = protocol::Config::load(&config, &[]).with_context(|| format!("reading the run's loss bins from {}", config.display()))?.policy.loss_bins;
         let windows = windows(&records, args.windows, &bins);
         (bins, windows)
@@ -350,7 +340,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     if !calibration.windows.is_empty() {
         print!("{}", windows_table(&calibration.windows, &bins));
     }
-    let path = args.run_dir.join(CALIBRATION_JSON);
+    let path = args.run_dir.join(run_dir::CALIBRATION_JSON);
     std::fs::write(&path, serde_json::to_string_pretty(&calibration)? + "\n").with_context(|| format!("writing {}", path.display()))?;
     println!("wrote {}", path.display());
     Ok(calibration)
@@ -360,7 +350,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
 /// read the losses from; `Ok((_, None))` when the two distributions overlap. Read as loose JSON:
 /// the windows may hold NaN, which serde_json writes as null.
 pub fn proposed_c(run_dir: &Path) -> Result<(u64, Option<f64>)> {
-    let path = run_dir.join(CALIBRATION_JSON);
+    let path = run_dir.join(run_dir::CALIBRATION_JSON);
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     let min_policy_version = json["min_policy_version"].as_u64().with_context(|| format!("{}: no min_policy_version", path.display()))?;
@@ -370,6 +360,10 @@ pub fn proposed_c(run_dir: &Path) -> Result<(u64, Option<f64>)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn header() -> String {
+        LossRow::COLUMNS.join(",")
+    }
 
     fn spread(from: f64, to: f64, n: usize) -> Vec<f64> {
         (0..n).map(|i| from + (to - from) * i as f64 / (n - 1) as f64).collect()
@@ -409,9 +403,9 @@ mod tests {
     #[test]
     fn recorded_losses_are_read_once_per_step_and_split_by_play_state() {
         let dir = tempfile::tempdir().unwrap();
-        let csv = format!("{HEADER}\n0,7,10,1,0.1,0\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,0,0.5,1\n0,8,10,3,0.2,0\n");
-        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
-        let (ego, play) = read_losses(&dir.path().join(LOSSES_CSV), 1).unwrap();
+        let csv = format!("{}\n0,7,10,1,0.1,0\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,0,0.5,1\n0,8,10,3,0.2,0\n", header());
+        std::fs::write(dir.path().join(run_dir::LOSSES_CSV), csv).unwrap();
+        let (ego, play) = read_losses(&dir.path().join(run_dir::LOSSES_CSV), 1).unwrap();
         // The duplicate (0,7,10) counts once; (0,7,11) is older than policy_version 1; a new
         // incarnation 8 of actor 0 is a different step.
         assert_eq!(ego, vec![0.1, 0.2]);
@@ -419,7 +413,7 @@ mod tests {
         let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 0 };
         let c = calibrate(&args).unwrap();
         assert_eq!((c.ego_motion.count, c.play.count), (2, 2));
-        assert!(dir.path().join("calibration.json").exists());
+        assert!(dir.path().join(run_dir::CALIBRATION_JSON).exists());
     }
 
     #[test]
@@ -444,29 +438,28 @@ mod tests {
     #[test]
     fn windows_take_the_bins_from_the_runs_config_and_reach_the_json() {
         let dir = tempfile::tempdir().unwrap();
-        let smoke = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
-        std::fs::copy(smoke, dir.path().join("config.toml")).unwrap();
-        let bins = protocol::Config::load(std::path::Path::new(smoke), &[]).unwrap().policy.loss_bins;
-        let csv = format!("{HEADER}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,12,0.2,0\n");
-        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
+        std::fs::copy(protocol::testing::profile_path("smoke"), run_dir::config_toml(dir.path())).unwrap();
+        let bins = protocol::testing::smoke(&[]).policy.loss_bins;
+        let csv = format!("{}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,12,0.2,0\n", header());
+        std::fs::write(dir.path().join(run_dir::LOSSES_CSV), csv).unwrap();
         let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 10 };
         let c = calibrate(&args).unwrap();
         assert_eq!(c.windows.iter().map(|w| (w.from, w.ego_count, w.play_count)).collect::<Vec<_>>(), vec![(0, 1, 1), (10, 1, 0)]);
         assert!(c.windows.iter().all(|w| w.ego_above.len() == bins.len()));
-        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("calibration.json")).unwrap()).unwrap();
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join(run_dir::CALIBRATION_JSON)).unwrap()).unwrap();
         assert_eq!(json["windows"].as_array().map(Vec::len), Some(2));
     }
 
     #[test]
     fn a_run_still_writing_its_losses_can_be_calibrated() {
         let dir = tempfile::tempdir().unwrap();
-        let csv = format!("{HEADER}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,12,");
-        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
-        let (ego, play) = read_losses(&dir.path().join(LOSSES_CSV), 0).unwrap();
+        let csv = format!("{}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,12,", header());
+        std::fs::write(dir.path().join(run_dir::LOSSES_CSV), csv).unwrap();
+        let (ego, play) = read_losses(&dir.path().join(run_dir::LOSSES_CSV), 0).unwrap();
         assert_eq!((ego, play), (vec![0.1], vec![0.9]));
         // A malformed complete line is still an error that names the line.
-        std::fs::write(dir.path().join(LOSSES_CSV), format!("{HEADER}\n0,7,10,x,0.1,0\n")).unwrap();
-        let e = read_losses(&dir.path().join(LOSSES_CSV), 0).unwrap_err();
+        std::fs::write(dir.path().join(run_dir::LOSSES_CSV), format!("{}\n0,7,10,x,0.1,0\n", header())).unwrap();
+        let e = read_losses(&dir.path().join(run_dir::LOSSES_CSV), 0).unwrap_err();
         assert!(format!("{e:#}").contains("line 2"), "{e:#}");
     }
 
@@ -479,11 +472,11 @@ mod tests {
         assert!((c.unwrap() - 1.94).abs() < 0.005, "{c:?}");
         // Overlapping distributions propose nothing: c1 is written as null and read back as None.
         let dir = tempfile::tempdir().unwrap();
-        let csv = format!("{HEADER}\n0,7,10,1,0.5,0\n0,7,11,1,0.4,1\n0,7,12,1,0.6,0\n0,7,13,1,0.3,1\n");
-        std::fs::write(dir.path().join(LOSSES_CSV), csv).unwrap();
+        let csv = format!("{}\n0,7,10,1,0.5,0\n0,7,11,1,0.4,1\n0,7,12,1,0.6,0\n0,7,13,1,0.3,1\n", header());
+        std::fs::write(dir.path().join(run_dir::LOSSES_CSV), csv).unwrap();
         let args = CalibrateArgs { run_dir: dir.path().into(), min_policy_version: 0, tail: 0.05, windows: 0 };
         assert!(calibrate(&args).unwrap().proposal.c1.is_none());
         assert_eq!(proposed_c(dir.path()).unwrap(), (0, None));
-        assert!(format!("{:#}", proposed_c(&dir.path().join("nowhere")).unwrap_err()).contains(CALIBRATION_JSON));
+        assert!(format!("{:#}", proposed_c(&dir.path().join("nowhere")).unwrap_err()).contains(run_dir::CALIBRATION_JSON));
     }
 }

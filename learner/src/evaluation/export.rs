@@ -10,9 +10,6 @@ use model::Trainer;
 use crate::checkpoint;
 use crate::EvalArgs;
 
-/// The exported weights' name in a run directory.
-pub const WEIGHTS_FILE: &str = "weights.safetensors";
-
 /// Options of `learner export`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ExportArgs {
@@ -33,11 +30,11 @@ pub fn export(args: &ExportArgs) -> Result<PathBuf> {
             let (c, s) = checkpoint::load(path)?;
             (path.clone(), c, s)
         }
-        None => checkpoint::newest(&args.run.run_dir.join("checkpoints"))
+        None => checkpoint::newest(&crate::run_dir::checkpoints(&args.run.run_dir))
             .with_context(|| format!("no valid checkpoint in {}/checkpoints", args.run.run_dir.display()))?,
     };
     trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
-    let out = args.out.clone().unwrap_or_else(|| args.run.run_dir.join(WEIGHTS_FILE));
+    let out = args.out.clone().unwrap_or_else(|| args.run.run_dir.join(crate::run_dir::WEIGHTS_SAFETENSORS));
     protocol::atomic::write(&out, &trainer.models.weights_to_bytes()).with_context(|| format!("writing {}", out.display()))?;
     println!("{}: weights of update {} ({}) -> {}", config.model.variant, counters.policy_version, path.display(), out.display());
     Ok(out)
@@ -51,8 +48,7 @@ mod tests {
     #[test]
     fn export_writes_the_checkpoints_weights_and_refuses_an_empty_run() {
         let run = tempfile::tempdir().unwrap();
-        let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        let config = protocol::Config::load(path, &[]).unwrap();
+        let config = protocol::testing::smoke(&[]);
         config.write_resolved(run.path()).unwrap();
         let args = ExportArgs {
             run: EvalArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] },
@@ -63,7 +59,7 @@ mod tests {
         tch::manual_seed(11);
         let trainer = Trainer::new(&config, tch::Device::Cpu);
         let counters = checkpoint::Counters { policy_version: 7, ..Default::default() };
-        checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
+        checkpoint::save(&crate::run_dir::checkpoints(run.path()), &counters, &trainer.state_to_bytes(), 0).unwrap();
         let out = export(&args).unwrap();
         let mut loaded = Models::new(&config, tch::Device::Cpu);
         loaded.load_weights(&std::fs::read(&out).unwrap()).unwrap();

@@ -7,12 +7,22 @@
 //!
 //! Text is drawn with plotters' `ab_glyph` backend from the font of `protocol::font`.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use plotters::prelude::*;
 use protocol::Config;
+
+use crate::run_dir::{self, col, Table};
+
+/// The figures `learner plot` can draw, by file stem, in the order a report shows them.
+pub const FIGURES: &[&str] = &["wm_loss", "lf_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"];
+
+/// The file of figure `name` (one of [`FIGURES`]) in the output directory.
+pub fn figure_png(name: &str) -> String {
+    debug_assert!(FIGURES.contains(&name), "{name} is not a figure of `learner plot`");
+    format!("{name}.png")
+}
 
 /// Options of `learner plot`.
 #[derive(Debug, Clone, clap::Args)]
@@ -65,39 +75,6 @@ impl Scale {
 /// Register the font once per process (plotters keeps a `&'static` to its bytes).
 fn register_font() -> Result<()> {
     protocol::font::register_with_plotters(FONT).map_err(anyhow::Error::msg)
-}
-
-/// A CSV with a header, as named columns of numbers (an empty or unparsable cell is NaN).
-#[derive(Debug, Default)]
-pub struct Table {
-    columns: HashMap<String, Vec<f64>>,
-}
-
-impl Table {
-    pub fn read(path: &Path) -> Result<Table> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let mut lines = text.lines();
-        let header: Vec<String> = lines.next().unwrap_or("").split(',').map(|s| s.trim().to_string()).collect();
-        let mut columns: Vec<Vec<f64>> = vec![Vec::new(); header.len()];
-        for line in lines.filter(|l| !l.trim().is_empty()) {
-            let cells: Vec<&str> = line.split(',').collect();
-            for (i, column) in columns.iter_mut().enumerate() {
-                column.push(cells.get(i).and_then(|c| c.trim().parse().ok()).unwrap_or(f64::NAN));
-            }
-        }
-        Ok(Table { columns: header.into_iter().zip(columns).collect() })
-    }
-
-    pub fn column(&self, name: &str) -> Option<&[f64]> {
-        self.columns.get(name).map(Vec::as_slice)
-    }
-
-    /// Column names containing every one of `words`, sorted.
-    fn matching(&self, words: &[&str]) -> Vec<String> {
-        let mut names: Vec<String> = self.columns.keys().filter(|k| words.iter().all(|w| k.contains(w))).cloned().collect();
-        names.sort();
-        names
-    }
 }
 
 /// One run's curves and how it is labelled.
@@ -245,13 +222,15 @@ fn draw(path: &Path, title: &str, y_label: &str, scale: Scale, curves: &[Series]
 
 /// Read a run directory; its legend label is the config's variant.
 fn read_run(dir: &Path) -> Result<Run> {
-    let config = Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading the config of run {}", dir.display()))?;
-    let validation_path = dir.join("validation.csv");
+    let config = Config::load(&run_dir::config_toml(dir), &[]).with_context(|| format!("reading the config of run {}", dir.display()))?;
+    // The table's errors name its path.
+    let read = |path: PathBuf| Table::read(&path).map_err(anyhow::Error::from);
+    let validation_path = dir.join(run_dir::VALIDATION_CSV);
     Ok(Run {
         label: config.model.variant.to_string(),
         n_objects: config.playroom.n_objects,
-        metrics: Table::read(&dir.join("metrics.csv"))?,
-        validation: if validation_path.exists() { Some(Table::read(&validation_path)?) } else { None },
+        metrics: read(dir.join(run_dir::METRICS_CSV))?,
+        validation: if validation_path.exists() { Some(read(validation_path)?) } else { None },
     })
 }
 
@@ -264,20 +243,20 @@ pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
 
     let mut figures: Vec<(&str, &str, &str, Scale, Vec<Series>)> = Vec::new();
     let metric = |column: &str, two_objects: bool| -> Vec<Series> {
-        runs.iter().filter(|r| !two_objects || r.n_objects == 2).filter_map(|r| series(&r.label, &r.metrics, "update", column)).collect()
+        runs.iter().filter(|r| !two_objects || r.n_objects == 2).filter_map(|r| series(&r.label, &r.metrics, col::UPDATE, column)).collect()
     };
-    figures.push(("wm_loss", "World-model training loss (L_ID)", "loss", Scale::Linear, metric("loss_id", false)));
-    figures.push(("lf_loss", "Latent-future training loss (L_LF)", "loss (log scale)", Scale::Log10, metric("loss_lf", false)));
-    figures.push(("play_frequency", "Play-state frequency (>= 1 object actionable)", "share of steps", Scale::Linear, metric("play_frequency", false)));
-    figures.push(("play2_frequency", "2-object frequency (2 objects actionable)", "share of steps", Scale::Linear, metric("play2_frequency", true)));
-    figures.push(("mean_distance", "Mean agent-object distance", "metres", Scale::Linear, metric("mean_distance", true)));
+    figures.push(("wm_loss", "World-model training loss (L_ID)", "loss", Scale::Linear, metric(col::LOSS_ID, false)));
+    figures.push(("lf_loss", "Latent-future training loss (L_LF)", "loss (log scale)", Scale::Log10, metric(col::LOSS_LF, false)));
+    figures.push(("play_frequency", "Play-state frequency (>= 1 object actionable)", "share of steps", Scale::Linear, metric(col::PLAY_FREQUENCY, false)));
+    figures.push(("play2_frequency", "2-object frequency (2 objects actionable)", "share of steps", Scale::Linear, metric(col::PLAY2_FREQUENCY, true)));
+    figures.push(("mean_distance", "Mean agent-object distance", "metres", Scale::Linear, metric(col::MEAN_DISTANCE, true)));
     for set in ["easy", "hard"] {
         let mut curves = Vec::new();
         for r in &runs {
             let Some(v) = &r.validation else { continue };
             for column in v.matching(&["loss", set]) {
                 let label = if column.contains("lf") { format!("{} ({column})", r.label) } else { r.label.clone() };
-                curves.extend(series(&label, v, "update", &column));
+                curves.extend(series(&label, v, col::UPDATE, &column));
             }
         }
         let (name, title) = if set == "easy" {
@@ -295,7 +274,7 @@ pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
             tracing::debug!(figure = name, "no data; skipped");
             continue;
         }
-        let path = args.out.join(format!("{name}.png"));
+        let path = args.out.join(figure_png(name));
         draw(&path, title, y_label, scale, &curves, args.smooth)?;
         println!("wrote {}", path.display());
         written.push(path);
@@ -308,20 +287,21 @@ pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
 mod tests {
     use super::*;
 
-    fn run_dir(root: &Path, name: &str, variant: &str, n_objects: usize, loss_scale: f64) -> PathBuf {
+    fn make_run(root: &Path, name: &str, variant: &str, n_objects: usize, loss_scale: f64) -> PathBuf {
         let dir = root.join(name);
-        let smoke = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
         let sets = [format!("model.variant=\"{variant}\""), format!("playroom.n_objects={n_objects}")];
-        Config::load(smoke, &sets).unwrap().write_resolved(&dir).unwrap();
-        let mut csv = String::from("update,wall_s,loss_id,loss_lf,play_frequency,play2_frequency,mean_distance\n");
+        protocol::testing::smoke(&[sets[0].as_str(), sets[1].as_str()]).write_resolved(&dir).unwrap();
+        let header = [col::UPDATE, col::WALL_S, col::LOSS_ID, col::LOSS_LF, col::PLAY_FREQUENCY, col::PLAY2_FREQUENCY, col::MEAN_DISTANCE];
+        let mut csv = run_dir::Appender::open(&dir.join(run_dir::METRICS_CSV), &header).unwrap();
         for u in 1..=300 {
             let noise = ((u * 7919) % 13) as f64 / 13.0 - 0.5;
             let loss = loss_scale * (1.0 + 2.0 / (1.0 + u as f64 / 30.0)) + 0.1 * noise;
-            // An empty cell, as metrics.rs writes for a non-finite value.
-            let play = if u % 50 == 0 { String::new() } else { format!("{:.3}", 0.1 + 0.001 * u as f64 + 0.05 * noise) };
-            csv += &format!("{u},{},{loss:.4},,{play},{:.3},{:.3}\n", u as f64 * 0.1, 0.02 + 0.01 * noise, 2.0 - 0.003 * u as f64);
+            // A NaN is an empty cell, as the learner writes a non-finite value.
+            let play = if u % 50 == 0 { f64::NAN } else { 0.1 + 0.001 * u as f64 + 0.05 * noise };
+            let values = [u as f64, u as f64 * 0.1, loss, f64::NAN, play, 0.02 + 0.01 * noise, 2.0 - 0.003 * u as f64];
+            csv.append(values.map(run_dir::table::cell)).unwrap();
         }
-        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+        csv.flush().unwrap();
         dir
     }
 
@@ -333,19 +313,21 @@ mod tests {
 
     #[test]
     fn a_series_runs_in_update_order_whatever_the_row_order() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("validation.csv");
-        std::fs::write(&path, "update,easy_loss\n1000,0.5\n3000,0.3\n2000,0.4\n").unwrap();
-        let s = series("x", &Table::read(&path).unwrap(), "update", "easy_loss").unwrap();
+        let table = Table::from_columns([(col::UPDATE, vec![1000.0, 3000.0, 2000.0]), (col::EASY_LOSS, vec![0.5, 0.3, 0.4])]);
+        let s = series("x", &table, col::UPDATE, col::EASY_LOSS).unwrap();
         assert_eq!(s.points, vec![(1000.0, 0.5), (2000.0, 0.4), (3000.0, 0.3)]);
     }
 
     #[test]
     fn curves_of_two_runs_become_pngs() {
         let root = tempfile::tempdir().unwrap();
-        let a = run_dir(root.path(), "a", "ID-SP", 2, 0.5);
-        let b = run_dir(root.path(), "b", "ID-RP", 1, 0.4);
-        std::fs::write(b.join("validation.csv"), "update,loss_easy,loss_hard,acc_fwd_easy\n100,0.6,0.9,0.5\n200,0.5,0.8,0.6\n300,0.45,0.7,0.7\n").unwrap();
+        let a = make_run(root.path(), "a", "ID-SP", 2, 0.5);
+        let b = make_run(root.path(), "b", "ID-RP", 1, 0.4);
+        let mut validation = run_dir::Appender::open(&b.join(run_dir::VALIDATION_CSV), run_dir::ValidationRow::COLUMNS).unwrap();
+        for (update, easy_loss, hard_loss) in [(100, 0.6, 0.9), (200, 0.5, 0.8), (300, 0.45, 0.7)] {
+            validation.append(run_dir::ValidationRow { update, easy_loss, hard_loss, ..Default::default() }.cells()).unwrap();
+        }
+        validation.flush().unwrap();
         let out = root.path().join("plots");
         let written = plot(&PlotArgs { run_dirs: vec![a, b], out: out.clone(), smooth: None }).unwrap();
         let names: Vec<String> = written.iter().map(|p| p.file_name().unwrap().to_string_lossy().into()).collect();
@@ -367,7 +349,7 @@ mod tests {
         let mean = mean_curve(&[g[0].members[0].points.clone(), g[0].members[1].points.clone()]);
         assert_eq!(mean, vec![(0.0, 2.0), (1.0, 3.0)], "only the updates both seeds have");
         let root = tempfile::tempdir().unwrap();
-        let seeds: Vec<PathBuf> = (0..3).map(|k| run_dir(root.path(), &format!("s{k}"), "ID-SP", 1, 0.4 + 0.05 * k as f64)).collect();
+        let seeds: Vec<PathBuf> = (0..3).map(|k| make_run(root.path(), &format!("s{k}"), "ID-SP", 1, 0.4 + 0.05 * k as f64)).collect();
         let written = plot(&PlotArgs { run_dirs: seeds, out: root.path().join("plots"), smooth: None }).unwrap();
         assert!(written.iter().all(|p| is_nonblank_png(p)));
     }
@@ -386,14 +368,16 @@ mod tests {
     #[test]
     fn an_lf_run_gets_a_figure_of_its_own_loss() {
         let root = tempfile::tempdir().unwrap();
-        let dir = run_dir(root.path(), "lf", "LF-SP", 1, 0.3);
+        let dir = make_run(root.path(), "lf", "LF-SP", 1, 0.3);
         // L_LF from 10 down to 1e-4 over the run, as on the cpu profile, with a zero row.
-        let mut csv = String::from("update,wall_s,loss_id,loss_lf,play_frequency\n");
+        std::fs::remove_file(dir.join(run_dir::METRICS_CSV)).unwrap();
+        let header = [col::UPDATE, col::WALL_S, col::LOSS_ID, col::LOSS_LF, col::PLAY_FREQUENCY];
+        let mut csv = run_dir::Appender::open(&dir.join(run_dir::METRICS_CSV), &header).unwrap();
         for u in 1..=300 {
             let lf = if u == 150 { 0.0 } else { 10f64.powf(1.0 - 5.0 * u as f64 / 300.0) };
-            csv += &format!("{u},{},0.3,{lf:.6},0.01\n", u as f64 * 0.1);
+            csv.append([u as f64, u as f64 * 0.1, 0.3, lf, 0.01].map(run_dir::table::cell)).unwrap();
         }
-        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+        csv.flush().unwrap();
         let written = plot(&PlotArgs { run_dirs: vec![dir], out: root.path().join("plots"), smooth: None }).unwrap();
         let lf = written.iter().find(|p| p.ends_with("lf_loss.png")).expect("an lf_loss figure");
         assert!(is_nonblank_png(lf));

@@ -2,12 +2,20 @@
 //! that `learner launch`, `learner validate` and `learner probe` filled. Writes `report.md` (table,
 //! figures, commands, config, machine, wall time) and `report.json` (one object per variant run).
 
-use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use serde::Serialize;
+
+use super::plot;
+use crate::run_dir::{self, col, Table};
+
+/// What `learner report` writes into its output directory, and where it expects `learner plot`'s
+/// figures there.
+pub const REPORT_MD: &str = "report.md";
+pub const REPORT_JSON: &str = "report.json";
+pub const FIGURES_DIR: &str = "figures";
 
 pub mod attention;
 pub mod matched;
@@ -80,32 +88,21 @@ const PAPER: [(&str, &str, [f64; 5]); 10] = [
     ("recognition acc (%)", "recognition_acc", [13.0, 21.99, 12.3, 28.5, 18.7]),
 ];
 
-fn read_csv(path: &Path) -> Vec<HashMap<String, String>> {
-    let Ok(text) = std::fs::read_to_string(path) else { return Vec::new() };
-    let mut lines = text.lines();
-    let Some(header) = lines.next() else { return Vec::new() };
-    let cols: Vec<String> = header.split(',').map(str::to_string).collect();
-    lines
-        .filter(|l| l.split(',').count() == cols.len())
-        .map(|l| cols.iter().cloned().zip(l.split(',').map(str::to_string)).collect())
-        .collect()
-}
-
-fn num(row: &HashMap<String, String>, k: &str) -> Option<f64> {
-    row.get(k)?.parse().ok().filter(|v: &f64| v.is_finite())
+/// Finite values of a column (none if the table lacks it).
+fn values(table: &Table, name: &str) -> Vec<f64> {
+    table.column(name).unwrap_or_default().iter().copied().filter(|v| v.is_finite()).collect()
 }
 
 /// Share of play-state steps over the last tenth of the run's updates, in % — the state the agent
 /// reached, as the paper's "object frequency" reports it at the end of training.
-fn object_frequency(metrics: &[HashMap<String, String>]) -> Option<f64> {
-    let tail = &metrics[metrics.len() - metrics.len().div_ceil(10)..];
-    let v: Vec<f64> = tail.iter().filter_map(|r| num(r, "play_frequency")).collect();
+fn object_frequency(metrics: &Table) -> Option<f64> {
+    let v = values(&metrics.tail(metrics.len().div_ceil(10)), col::PLAY_FREQUENCY);
     (!v.is_empty()).then(|| 100.0 * v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// The learner's time summed over its incarnations: `wall_s` restarts at 0 when a run resumes.
-fn trained_minutes(metrics: &[HashMap<String, String>]) -> Option<f64> {
-    let walls: Vec<f64> = metrics.iter().filter_map(|r| num(r, "wall_s")).collect();
+fn trained_minutes(metrics: &Table) -> Option<f64> {
+    let walls = values(metrics, col::WALL_S);
     let last = *walls.last()?;
     let before_restarts: f64 = walls.windows(2).filter(|w| w[1] < w[0]).map(|w| w[0]).sum();
     Some((before_restarts + last) / 60.0)
@@ -116,37 +113,40 @@ pub const VALIDATION_ROWS: usize = 3;
 
 /// Collect one run's figures from its directory.
 pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
-    let config = protocol::Config::load(&dir.join("config.toml"), &[]).with_context(|| format!("reading {}", dir.display()))?;
-    let metrics = read_csv(&dir.join("metrics.csv"));
+    let config = protocol::Config::load(&run_dir::config_toml(dir), &[]).with_context(|| format!("reading {}", dir.display()))?;
+    let metrics = Table::read_or_empty(&dir.join(run_dir::METRICS_CSV));
     let name = dir.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned());
     let mut f = RunFigures { name, variant: config.model.variant.to_string(), seed: config.training.seed, minutes, ..RunFigures::default() };
     if !metrics.is_empty() {
         f.minutes = trained_minutes(&metrics).or(minutes);
-        f.updates = metrics.last().and_then(|r| num(r, "update")).unwrap_or(0.0) as u64;
+        f.updates = metrics.get(metrics.len() - 1, col::UPDATE).unwrap_or(0.0) as u64;
         f.object_frequency = object_frequency(&metrics);
-        let rows = metrics.iter().filter_map(|r| Some((num(r, "update")? as u64, num(r, "wall_s")?, num(r, "play_frequency"))));
+        let rows = (0..metrics.len())
+            .filter_map(|i| Some((metrics.get(i, col::UPDATE)? as u64, metrics.get(i, col::WALL_S)?, metrics.get(i, col::PLAY_FREQUENCY))));
         f.play = attention::points(rows);
         f.attention = attention::time_to_attention(&f.play);
     }
     // Validation: the mean of the last three evaluated checkpoints, accuracies in % — one
     // checkpoint alone swings hard-set force accuracy by ±7 points.
-    let mut validation = read_csv(&dir.join("validation.csv"));
-    validation.sort_by_key(|r| num(r, "update").unwrap_or(0.0) as u64);
-    f.validation = validation.iter().filter_map(|r| Some((num(r, "update")? as u64, num(r, "f_acc_hard"), num(r, "tau_acc_hard")))).collect();
-    let last = &validation[validation.len().saturating_sub(VALIDATION_ROWS)..];
-    f.validated_at = last.iter().filter_map(|r| num(r, "update")).map(|u| u as u64).collect();
+    let validation = Table::read_or_empty(&dir.join(run_dir::VALIDATION_CSV)).sorted_by(col::UPDATE);
+    f.validation = (0..validation.len())
+        .filter_map(|i| Some((validation.get(i, col::UPDATE)? as u64, validation.get(i, col::F_ACC_HARD), validation.get(i, col::TAU_ACC_HARD))))
+        .collect();
+    let last = validation.tail(VALIDATION_ROWS);
+    f.validated_at = values(&last, col::UPDATE).into_iter().map(|u| u as u64).collect();
     let pct = |k: &str| {
-        let v: Vec<f64> = last.iter().filter_map(|r| num(r, k)).collect();
+        let v = values(&last, k);
         (!v.is_empty()).then(|| 100.0 * v.iter().sum::<f64>() / v.len() as f64)
     };
-    f.v_fwd_acc_easy = pct("v_fwd_acc_easy");
-    f.v_theta_acc_easy = pct("v_theta_acc_easy");
-    f.v_fwd_acc_hard = pct("v_fwd_acc_hard");
-    f.v_theta_acc_hard = pct("v_theta_acc_hard");
-    f.f_acc_hard = pct("f_acc_hard");
-    f.tau_acc_hard = pct("tau_acc_hard");
-    if let Ok(text) = std::fs::read_to_string(dir.join("probe.json")) {
-        let probe: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}/probe.json", dir.display()))?;
+    f.v_fwd_acc_easy = pct(col::V_FWD_ACC_EASY);
+    f.v_theta_acc_easy = pct(col::V_THETA_ACC_EASY);
+    f.v_fwd_acc_hard = pct(col::V_FWD_ACC_HARD);
+    f.v_theta_acc_hard = pct(col::V_THETA_ACC_HARD);
+    f.f_acc_hard = pct(col::F_ACC_HARD);
+    f.tau_acc_hard = pct(col::TAU_ACC_HARD);
+    let probe_path = dir.join(run_dir::PROBE_JSON);
+    if let Ok(text) = std::fs::read_to_string(&probe_path) {
+        let probe: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}", probe_path.display()))?;
         for task in probe["tasks"].as_array().into_iter().flatten() {
             let test = task["test"].as_f64();
             match task["task"].as_str() {
@@ -260,7 +260,7 @@ fn views_section(out: &Path, run_dirs: &[PathBuf]) -> String {
     let mut lines = Vec::new();
     for dir in run_dirs {
         let name = dir.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-        let (gif, fig5) = (dir.join(crate::campaign::REPLAY_GIF), dir.join(crate::campaign::SELFPRED_DIR).join("figure5.png"));
+        let (gif, fig5) = (dir.join(run_dir::REPLAY_GIF), dir.join(run_dir::SELFPRED_DIR).join(run_dir::SELFPRED_FIGURE5_PNG));
         let mut parts = Vec::new();
         if gif.exists() {
             parts.push(format!("[video]({})", link(gif)));
@@ -268,7 +268,7 @@ fn views_section(out: &Path, run_dirs: &[PathBuf]) -> String {
         if fig5.exists() {
             parts.push(format!("[Figure 5 view]({})", link(fig5)));
         }
-        let example = dir.join(crate::campaign::SELFPRED_DIR).join("example.png");
+        let example = dir.join(run_dir::SELFPRED_DIR).join(run_dir::SELFPRED_EXAMPLE_PNG);
         if example.exists() {
             parts.push(format!("[one step's maps]({})", link(example)));
         }
@@ -290,7 +290,7 @@ fn views_section(out: &Path, run_dirs: &[PathBuf]) -> String {
 pub fn report(args: &ReportArgs) -> Result<()> {
     let runs: Vec<RunFigures> = args.run_dirs.iter().map(|d| run_figures(d, args.minutes)).collect::<Result<_>>()?;
     std::fs::create_dir_all(&args.out)?;
-    std::fs::write(args.out.join("report.json"), serde_json::to_string_pretty(&runs)? + "\n")?;
+    std::fs::write(args.out.join(REPORT_JSON), serde_json::to_string_pretty(&runs)? + "\n")?;
 
     let mut md = String::from("# Reproduction of Table 1\n\n");
     let _ = writeln!(md, "Machine: {}.", machine());
@@ -316,16 +316,17 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     md.push_str(&attention_section(&runs));
     md.push_str(&matched::section(&runs));
     md.push_str("\n## Figures\n\n");
-    for name in ["wm_loss", "lf_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"] {
-        if args.out.join("figures").join(format!("{name}.png")).exists() {
-            let _ = writeln!(md, "![{name}](figures/{name}.png)\n");
+    for &name in plot::FIGURES {
+        let png = plot::figure_png(name);
+        if args.out.join(FIGURES_DIR).join(&png).exists() {
+            let _ = writeln!(md, "![{name}]({FIGURES_DIR}/{png})\n");
         }
     }
     for r in &runs {
-        let dir = format!("figures/selfpred-{}", r.variant);
-        if args.out.join(&dir).join("maps.json").exists() {
+        let dir = format!("{FIGURES_DIR}/selfpred-{}", r.variant);
+        if args.out.join(&dir).join(run_dir::SELFPRED_MAPS_JSON).exists() {
             let _ = writeln!(md, "Self-prediction maps of {} (frame | σ over forward speed × yaw rate | σ over pushes): `{dir}/`\n", r.variant);
-            let _ = writeln!(md, "![selfpred {}]({dir}/step_0016.png)\n", r.variant);
+            let _ = writeln!(md, "![selfpred {}]({dir}/{})\n", r.variant, run_dir::selfpred_step_png(16));
         }
     }
     md.push_str(&views_section(&args.out, &args.run_dirs));
@@ -333,7 +334,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     md.push_str(&args.command);
     md.push_str("\n```\n\n");
     if let Some(dir) = args.run_dirs.first() {
-        let config = std::fs::read_to_string(dir.join("config.toml")).unwrap_or_default();
+        let config = std::fs::read_to_string(run_dir::config_toml(dir)).unwrap_or_default();
         md.push_str(
             "The config of the first run (each run's own is its `config.toml`; they differ in `model.variant`, \
              `training.seed`, the overrides of their plan or command and the service prefix):\n\n```toml\n",
@@ -341,7 +342,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
         md.push_str(&config);
         md.push_str("```\n");
     }
-    std::fs::write(args.out.join("report.md"), md)?;
+    std::fs::write(args.out.join(REPORT_MD), md)?;
     print!("{}", attention_section(&runs));
     Ok(())
 }
@@ -413,12 +414,12 @@ mod tests {
     #[test]
     fn validation_cells_average_the_last_three_checkpoints() {
         let dir = tempfile::tempdir().unwrap();
-        protocol::Config::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/smoke.toml"), &[]).unwrap().write_resolved(dir.path()).unwrap();
-        let mut csv = String::from(crate::evaluation::validation::COLUMNS);
-        for (u, f) in [(1000, 0.9), (4000, 0.4), (2000, 0.1), (3000, 0.1)] {
-            csv.push_str(&format!("\n{u},0,0,0,0,0,0,{f},0"));
+        protocol::testing::smoke(&[]).write_resolved(dir.path()).unwrap();
+        let mut csv = run_dir::Appender::open(&dir.path().join(run_dir::VALIDATION_CSV), run_dir::ValidationRow::COLUMNS).unwrap();
+        for (update, f_acc_hard) in [(1000, 0.9), (4000, 0.4), (2000, 0.1), (3000, 0.1)] {
+            csv.append(run_dir::ValidationRow { update, f_acc_hard, ..Default::default() }.cells()).unwrap();
         }
-        std::fs::write(dir.path().join("validation.csv"), csv + "\n").unwrap();
+        csv.flush().unwrap();
         let f = run_figures(dir.path(), None).unwrap();
         assert_eq!(f.validated_at, vec![2000, 3000, 4000]);
         assert!((f.f_acc_hard.unwrap() - 20.0).abs() < 1e-9, "{:?}", f.f_acc_hard);
@@ -426,17 +427,14 @@ mod tests {
 
     #[test]
     fn object_frequency_is_the_tail_mean_in_percent() {
-        let rows: Vec<HashMap<String, String>> = (0..20)
-            .map(|i| HashMap::from([("play_frequency".to_string(), if i < 18 { "0.0" } else { "0.5" }.to_string())]))
-            .collect();
-        assert_eq!(object_frequency(&rows), Some(50.0));
+        let play = (0..20).map(|i| if i < 18 { 0.0 } else { 0.5 }).collect();
+        assert_eq!(object_frequency(&Table::from_columns([(col::PLAY_FREQUENCY, play)])), Some(50.0));
     }
 
     #[test]
     fn trained_minutes_add_up_over_a_resume() {
-        let rows: Vec<HashMap<String, String>> =
-            [60.0, 1800.0, 3600.0, 5.0, 600.0].iter().map(|w| HashMap::from([("wall_s".to_string(), w.to_string())])).collect();
-        assert_eq!(trained_minutes(&rows), Some(70.0));
-        assert_eq!(trained_minutes(&[]), None);
+        let walls = Table::from_columns([(col::WALL_S, vec![60.0, 1800.0, 3600.0, 5.0, 600.0])]);
+        assert_eq!(trained_minutes(&walls), Some(70.0));
+        assert_eq!(trained_minutes(&Table::default()), None);
     }
 }

@@ -2,28 +2,20 @@
 //! validation sets, every `evaluation.validate_every` updates and post hoc on checkpoints
 //! (`learner validate`). Figures go to `validation.csv` in the run directory and to TensorBoard.
 
-use std::fs::OpenOptions;
-use std::io::Write;
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use protocol::dataset::{IdSet, SetKind};
+use protocol::wire::ActionLayout;
 use model::{InverseDynamics, Models, thresh_action};
 use tch::{Kind, Tensor};
 
 use crate::checkpoint;
 use crate::metrics::Metrics;
+use crate::run_dir::{self, col, Table, ValidationRow};
 
 /// Examples per forward pass.
 const BATCH: usize = 64;
-/// Ego-motion entries (forward speed, yaw rate) and entries per object slot (force, torque) of an action.
-const EGO: usize = 2;
-const PER_SLOT: usize = 6;
-
-pub const CSV: &str = "validation.csv";
-pub(crate) const COLUMNS: &str =
-    "update,easy_loss,hard_loss,v_fwd_acc_easy,v_theta_acc_easy,v_fwd_acc_hard,v_theta_acc_hard,f_acc_hard,tau_acc_hard";
 
 /// Accuracy per action-dimension group: v_fwd (dim 0), v_θ (dim 1), force and torque (the mean
 /// over their dimensions in every slot).
@@ -68,11 +60,15 @@ impl DimCounts {
         if shares.is_empty() { f64::NAN } else { shares.iter().sum::<f64>() / shares.len() as f64 }
     }
 
-    /// The groups of the paper's Table 1. Force is entries 0..3 of each slot, torque 3..6.
+    /// The groups of the paper's Table 1: forward speed, yaw rate, and force and torque over every slot.
     pub fn groups(&self) -> GroupAccuracy {
-        let slots = (self.correct.len().saturating_sub(EGO)) / PER_SLOT;
-        let within = |r: Range<usize>| (0..slots).flat_map(move |s| r.clone().map(move |j| EGO + PER_SLOT * s + j));
-        GroupAccuracy { v_fwd: self.dim(0), v_theta: self.dim(1), force: self.mean_over(within(0..3)), torque: self.mean_over(within(3..6)) }
+        let layout = ActionLayout::of_dim(self.correct.len());
+        GroupAccuracy {
+            v_fwd: self.dim(ActionLayout::FORWARD),
+            v_theta: self.dim(ActionLayout::YAW),
+            force: self.mean_over(layout.force_entries()),
+            torque: self.mean_over(layout.torque_entries()),
+        }
     }
 }
 
@@ -115,12 +111,30 @@ pub fn evaluate(models: &Models, set: &IdSet) -> SetScores {
     SetScores { loss: loss_sum / set.len().max(1) as f64, accuracy: counts.groups() }
 }
 
-/// One row of `validation.csv`.
+/// One validation: both sets' scores at one policy_version.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Validation {
     pub update: u64,
     pub easy: SetScores,
     pub hard: SetScores,
+}
+
+impl Validation {
+    /// As a row of validation.csv.
+    pub fn row(&self) -> ValidationRow {
+        let (e, h) = (self.easy.accuracy, self.hard.accuracy);
+        ValidationRow {
+            update: self.update,
+            easy_loss: self.easy.loss,
+            hard_loss: self.hard.loss,
+            v_fwd_acc_easy: e.v_fwd,
+            v_theta_acc_easy: e.v_theta,
+            v_fwd_acc_hard: h.v_fwd,
+            v_theta_acc_hard: h.v_theta,
+            f_acc_hard: h.force,
+            tau_acc_hard: h.torque,
+        }
+    }
 }
 
 /// The ID validation sets of a run and where their figures go.
@@ -137,7 +151,7 @@ impl Validator {
             let dir = dataset_dir.join(kind.dir_name());
             IdSet::load(&dir).with_context(|| format!("loading the ID validation set {}", dir.display()))
         };
-        Ok(Validator { easy: load(SetKind::IdEasy)?, hard: load(SetKind::IdHard)?, csv: run_dir.join(CSV) })
+        Ok(Validator { easy: load(SetKind::IdEasy)?, hard: load(SetKind::IdHard)?, csv: run_dir.join(run_dir::VALIDATION_CSV) })
     }
 
     /// As `load`, but a missing or unreadable set means no validation (warned once), not an error:
@@ -165,7 +179,9 @@ impl Validator {
         let v = self.evaluate(models, update);
         self.append(&v).with_context(|| format!("writing {}", self.csv.display()))?;
         if let Some(metrics) = metrics {
-            metrics.scalars(update, &scalars(&v)).context("writing validation scalars")?;
+            let scalars = v.row().scalars();
+            let scalars: Vec<(&str, f64)> = scalars.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+            metrics.scalars(update, &scalars).context("writing validation scalars")?;
         }
         tracing::info!(
             update, easy_loss = v.easy.loss, hard_loss = v.hard.loss, f_acc_hard = v.hard.accuracy.force,
@@ -175,27 +191,21 @@ impl Validator {
     }
 
     fn append(&self, v: &Validation) -> std::io::Result<()> {
-        let fresh = std::fs::metadata(&self.csv).map(|m| m.len() == 0).unwrap_or(true);
-        let mut file = OpenOptions::new().create(true).append(true).open(&self.csv)?;
-        if fresh {
-            writeln!(file, "{COLUMNS}")?;
-        }
-        let (e, h) = (v.easy.accuracy, v.hard.accuracy);
-        let cells = [v.easy.loss, v.hard.loss, e.v_fwd, e.v_theta, h.v_fwd, h.v_theta, h.force, h.torque];
-        let cells: Vec<String> = cells.iter().map(|x| if x.is_finite() { format!("{x:.6}") } else { String::new() }).collect();
-        writeln!(file, "{},{}", v.update, cells.join(","))
+        let mut table = run_dir::Appender::open(&self.csv, ValidationRow::COLUMNS)?;
+        table.append(v.row().cells())?;
+        table.flush()
     }
 }
 
 /// Drop the rows of `run_dir`'s validation.csv past update `through` (a resumed learner validates
 /// those updates again). A run without the file gets none.
 pub fn keep_rows_through(run_dir: &Path, through: u64) -> std::io::Result<()> {
-    let path = run_dir.join(CSV);
+    let path = run_dir.join(run_dir::VALIDATION_CSV);
     if !path.exists() {
         return Ok(());
     }
-    let header: Vec<String> = COLUMNS.split(',').map(str::to_string).collect();
-    crate::metrics::keep_rows_through(&path, through, &header).map(|_| ())
+    let header: Vec<String> = ValidationRow::COLUMNS.iter().map(|c| c.to_string()).collect();
+    run_dir::keep_rows_through(&path, through, &header).map(|_| ())
 }
 
 /// Options of `learner validate`.
@@ -214,10 +224,10 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
     let files: Vec<PathBuf> = match &args.run.checkpoint {
         Some(file) => vec![file.clone()],
         None => {
-            let all: Vec<PathBuf> = checkpoint::list(&args.run.run_dir.join("checkpoints")).into_iter().rev().collect();
-            anyhow::ensure!(!all.is_empty(), "no checkpoints in {}", args.run.run_dir.join("checkpoints").display());
+            let all: Vec<PathBuf> = checkpoint::list(&run_dir::checkpoints(&args.run.run_dir)).into_iter().rev().collect();
+            anyhow::ensure!(!all.is_empty(), "no checkpoints in {}", run_dir::checkpoints(&args.run.run_dir).display());
             // Updates the live validation (or an earlier `validate`) already wrote are skipped.
-            let done = validated_updates(&args.run.run_dir.join(CSV));
+            let done = validated_updates(&args.run.run_dir.join(run_dir::VALIDATION_CSV));
             all.into_iter().filter(|f| checkpoint::version_of(f).is_none_or(|v| !done.contains(&v))).collect()
         }
     };
@@ -242,23 +252,8 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
 
 /// The `update` column of an existing validation.csv.
 fn validated_updates(csv: &Path) -> std::collections::HashSet<u64> {
-    std::fs::read_to_string(csv)
-        .map(|t| t.lines().skip(1).filter_map(|l| l.split(',').next()?.parse().ok()).collect())
-        .unwrap_or_default()
-}
-
-fn scalars(v: &Validation) -> [(&'static str, f64); 8] {
-    let (e, h) = (v.easy.accuracy, v.hard.accuracy);
-    [
-        ("validation/easy_loss", v.easy.loss),
-        ("validation/hard_loss", v.hard.loss),
-        ("validation/v_fwd_acc_easy", e.v_fwd),
-        ("validation/v_theta_acc_easy", e.v_theta),
-        ("validation/v_fwd_acc_hard", h.v_fwd),
-        ("validation/v_theta_acc_hard", h.v_theta),
-        ("validation/f_acc_hard", h.force),
-        ("validation/tau_acc_hard", h.torque),
-    ]
+    let table = Table::read_or_empty(csv);
+    table.column(col::UPDATE).unwrap_or_default().iter().filter(|u| u.is_finite()).map(|&u| u as u64).collect()
 }
 
 #[cfg(test)]
@@ -302,8 +297,7 @@ mod tests {
     }
 
     fn smoke() -> protocol::Config {
-        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml"));
-        protocol::Config::load(path, &[]).unwrap()
+        protocol::testing::smoke(&[])
     }
 
     /// A smoke-sized ID set of `n` examples with arbitrary pixels and actions.
@@ -357,16 +351,15 @@ mod tests {
         let trainer = model::Trainer::new(&config, tch::Device::Cpu);
         for version in [20, 10] {
             let counters = checkpoint::Counters { policy_version: version, ..Default::default() };
-            checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
+            checkpoint::save(&run_dir::checkpoints(run.path()), &counters, &trainer.state_to_bytes(), 0).unwrap();
         }
         let eval = crate::EvalArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] };
         let args = ValidateArgs { run: eval };
         let rows = validate(&args).unwrap();
         assert_eq!(rows.iter().map(|r| r.update).collect::<Vec<_>>(), [10, 20]);
         assert_eq!(rows[0].easy, rows[1].easy, "the same weights score the same");
-        let text = std::fs::read_to_string(run.path().join(CSV)).unwrap();
-        let updates: Vec<&str> = text.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
-        assert_eq!(updates, ["10", "20"]);
+        let table = Table::read(&run.path().join(run_dir::VALIDATION_CSV)).unwrap();
+        assert_eq!(table.column(col::UPDATE).unwrap(), [10.0, 20.0]);
         // A second pass finds both updates in the CSV and evaluates nothing again.
         save_more(&run, &trainer, 30);
         let again = validate(&args).unwrap();
@@ -375,7 +368,7 @@ mod tests {
 
     fn save_more(run: &tempfile::TempDir, trainer: &model::Trainer, version: u64) {
         let counters = checkpoint::Counters { policy_version: version, ..Default::default() };
-        checkpoint::save(&run.path().join("checkpoints"), &counters, &trainer.state_to_bytes(), 0).unwrap();
+        checkpoint::save(&run_dir::checkpoints(run.path()), &counters, &trainer.state_to_bytes(), 0).unwrap();
     }
 
     fn empty(kind: SetKind) -> IdSet {
@@ -405,13 +398,13 @@ mod tests {
     #[test]
     fn a_csv_row_per_validation_under_one_header() {
         let dir = tempfile::tempdir().unwrap();
-        let v = Validator { easy: empty(SetKind::IdEasy), hard: empty(SetKind::IdHard), csv: dir.path().join(CSV) };
+        let v = Validator { easy: empty(SetKind::IdEasy), hard: empty(SetKind::IdHard), csv: dir.path().join(run_dir::VALIDATION_CSV) };
         let scores = SetScores { loss: 0.5, accuracy: GroupAccuracy { v_fwd: 1.0, v_theta: 0.75, force: 0.5, torque: f64::NAN } };
         v.append(&Validation { update: 10, easy: scores, hard: scores }).unwrap();
         v.append(&Validation { update: 20, easy: scores, hard: scores }).unwrap();
-        let text = std::fs::read_to_string(dir.path().join(CSV)).unwrap();
+        let text = std::fs::read_to_string(dir.path().join(run_dir::VALIDATION_CSV)).unwrap();
         let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(lines[0], COLUMNS);
+        assert_eq!(lines[0], ValidationRow::COLUMNS.join(","));
         assert_eq!(lines[1], "10,0.500000,0.500000,1.000000,0.750000,1.000000,0.750000,0.500000,");
         assert!(lines[2].starts_with("20,"));
         assert_eq!(lines.len(), 3);

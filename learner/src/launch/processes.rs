@@ -5,8 +5,6 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-pub const PROCESSES_JSON: &str = "processes.json";
-
 /// One supervised process as the page shows it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProcessStatus {
@@ -20,10 +18,10 @@ pub struct ProcessStatus {
 
 /// Replace the file atomically (a reader never sees half of it).
 pub fn write(run_dir: &Path, processes: &[ProcessStatus]) -> std::io::Result<()> {
-    protocol::atomic::replace(&run_dir.join(PROCESSES_JSON), &serde_json::to_vec(processes).expect("statuses serialise"))
+    protocol::atomic::replace(&run_dir.join(crate::run_dir::PROCESSES_JSON), &serde_json::to_vec(processes).expect("statuses serialise"))
 }
 
 /// The last list written, or none (no launcher, or an unreadable file).
 pub fn read(run_dir: &Path) -> Vec<ProcessStatus> {
-    std::fs::read(run_dir.join(PROCESSES_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default()
+    std::fs::read(run_dir.join(crate::run_dir::PROCESSES_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default()
 }

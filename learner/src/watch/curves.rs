@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use crate::metrics::{CSV, PAGE_CURVES};
+use crate::run_dir::{self, PAGE_CURVES};
 
 /// Points per curve sent to the page at most; longer runs are thinned evenly.
 const MAX_POINTS: usize = 1500;
@@ -33,7 +33,7 @@ pub struct CurvesReply {
 
 impl Curves {
     pub fn new(run_dir: &std::path::Path) -> Curves {
-        Curves { path: run_dir.join(CSV), offset: 0, columns: None, series: vec![Vec::new(); PAGE_CURVES.len() + 1] }
+        Curves { path: run_dir.join(run_dir::METRICS_CSV), offset: 0, columns: None, series: vec![Vec::new(); PAGE_CURVES.len() + 1] }
     }
 
     /// Parse what was appended since the last call.
@@ -52,7 +52,7 @@ impl Curves {
             let record = record.map_err(std::io::Error::other)?;
             let Some(columns) = &self.columns else {
                 let index = |name: &str| record.iter().position(|c| c == name);
-                self.columns = Some(std::iter::once("update").chain(PAGE_CURVES.iter().copied()).map(index).collect());
+                self.columns = Some(std::iter::once(run_dir::col::UPDATE).chain(PAGE_CURVES.iter().copied()).map(index).collect());
                 continue;
             };
             for (series, column) in self.series.iter_mut().zip(columns) {
@@ -75,7 +75,7 @@ impl Curves {
             points
         };
         CurvesReply {
-            names: std::iter::once("update").chain(PAGE_CURVES.iter().copied()).collect(),
+            names: std::iter::once(run_dir::col::UPDATE).chain(PAGE_CURVES.iter().copied()).collect(),
             series: self.series.iter().map(thin).collect(),
             rows,
         }
@@ -89,7 +89,7 @@ mod tests {
     #[test]
     fn appended_rows_are_read_once_and_a_shrunk_file_from_the_start() {
         let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join(CSV);
+        let path = dir.path().join(run_dir::METRICS_CSV);
         let header = format!("update,wall_s,{}\n", PAGE_CURVES.join(","));
         let row = |u: u32| format!("{u},{u}.5,{}\n", PAGE_CURVES.iter().map(|_| "0.25").collect::<Vec<_>>().join(","));
         std::fs::write(&path, format!("{header}{}{}", row(1), row(2))).unwrap();
@@ -113,7 +113,7 @@ mod tests {
         for u in 1..=4001 {
             text += &format!("{u}{}\n", ",".repeat(PAGE_CURVES.len()));
         }
-        std::fs::write(dir.path().join(CSV), text).unwrap();
+        std::fs::write(dir.path().join(run_dir::METRICS_CSV), text).unwrap();
         let mut curves = Curves::new(dir.path());
         curves.refresh().unwrap();
         let reply = curves.reply();

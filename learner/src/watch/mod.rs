@@ -19,9 +19,8 @@ use anyhow::{Context, Result};
 use protocol::config::{WatchConfig, WATCH_TOKEN_ENV};
 use protocol::ConfigArgs;
 
-/// The URL the page got (one line), written once it listens: with `watch.port = 0` the only way
-/// to learn the port. The launcher prints it.
-pub const URL_FILE: &str = "watch.url";
+// watch.url holds the URL the page got (one line), written once it listens: with `watch.port = 0`
+// the only way to learn the port. The launcher prints it.
 
 /// Options of `learner watch`.
 #[derive(Debug, Clone, clap::Args)]
@@ -81,7 +80,7 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
     });
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let served = runtime.block_on(serve(&config.watch, &args.run_dir, app));
-    let _ = std::fs::remove_file(args.run_dir.join(URL_FILE));
+    let _ = std::fs::remove_file(args.run_dir.join(crate::run_dir::WATCH_URL));
     feed_thread.join().map_err(|_| anyhow::anyhow!("the page's feed thread panicked"))?;
     served
 }
@@ -94,7 +93,7 @@ async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::
     let port = listener.local_addr()?.port();
     let _ = app.hosts.set(server::own_hosts(&watch.address, port));
     let url = watch.url(port);
-    protocol::atomic::replace(&run_dir.join(URL_FILE), format!("{url}\n").as_bytes()).context("writing watch.url")?;
+    protocol::atomic::replace(&run_dir.join(crate::run_dir::WATCH_URL), format!("{url}\n").as_bytes()).context("writing watch.url")?;
     tracing::info!(%url, token = app.token.is_some(), "the live page is up");
     let stopped = async {
         while !protocol::termination::requested() {

@@ -96,7 +96,7 @@ fn finite(v: f32) -> Option<f32> {
 
 async fn state(State(app): State<Arc<App>>) -> Json<Value> {
     let c = &app.config;
-    let status: Value = std::fs::read(app.run_dir.join(crate::metrics::STATUS_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or(Value::Null);
+    let status: Value = std::fs::read(app.run_dir.join(crate::run_dir::STATUS_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or(Value::Null);
     let board = app.board.lock().expect("board lock");
     let b64 = base64::engine::general_purpose::STANDARD;
     let actors: Vec<Value> = board

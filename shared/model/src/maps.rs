@@ -4,17 +4,17 @@
 //! a push on the object in slot 0 (force z down the rows, force x across); every other entry is 0.
 //! `actor selfpred` draws them for a rollout, the live page for the state an actor is in.
 
+use protocol::wire::ActionLayout;
 use serde::Serialize;
 use tch::{Kind, Tensor};
 
 use super::{score_candidates, Encoding, Models};
 
-/// Entries of the action vector the maps' axes move (the action vector's layout: forward speed, yaw
-/// rate, then per object slot force x, y, z and torque x, y, z).
-pub const FORWARD: usize = 0;
-pub const YAW: usize = 1;
-pub const SLOT0_FORCE_X: usize = 2;
-pub const SLOT0_FORCE_Z: usize = 4;
+/// Entries of the action vector the maps' axes move (`protocol::wire::ActionLayout`).
+pub const FORWARD: usize = ActionLayout::FORWARD;
+pub const YAW: usize = ActionLayout::YAW;
+pub const SLOT0_FORCE_X: usize = ActionLayout::force(0, 0);
+pub const SLOT0_FORCE_Z: usize = ActionLayout::force(0, 2);
 
 /// A map's axis values: cell i of g runs from −1 to +1 (rows from +1 at the top to −1).
 pub fn axis_value(i: usize, g: usize) -> f32 {

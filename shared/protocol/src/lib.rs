@@ -1,6 +1,7 @@
 //! What every Playroom process agrees on, without libtorch: the configuration, ground truth, the
 //! wire format and transport, the dataset files, and the small services every binary uses (logging,
-//! progress, scheduling, termination). The bridge links only this; the networks are in `model`.
+//! progress, scheduling, termination), and the names of the files in a run directory. The bridge
+//! links only this; the networks are in `model`.
 
 pub mod atomic;
 pub mod config;
@@ -11,8 +12,11 @@ pub mod logging;
 pub mod transport;
 pub mod wire;
 pub mod progress;
+pub mod run_dir;
 pub mod sched;
 pub mod termination;
+#[doc(hidden)]
+pub mod testing;
 
 pub use config::{Config, ConfigArgs, ConfigError, Variant};
 pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS, SHAPE_NAMES};

@@ -87,8 +87,7 @@ mod tests {
     use protocol::Config;
 
     fn smoke() -> Config {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/smoke.toml");
-        Config::load(std::path::Path::new(path), &[]).unwrap()
+        protocol::testing::smoke(&[])
     }
 
     #[test]

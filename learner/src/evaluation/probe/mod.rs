@@ -92,7 +92,7 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
                 let (c, s) = checkpoint::load(path)?;
                 (path.clone(), c, s)
             }
-            None => checkpoint::newest(&args.run.run_dir.join("checkpoints")).with_context(|| {
+            None => checkpoint::newest(&crate::run_dir::checkpoints(&args.run.run_dir)).with_context(|| {
                 format!("no valid checkpoint in {}/checkpoints (use --checkpoint or --untrained)", args.run.run_dir.display())
             })?,
         };
@@ -150,7 +150,7 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
         tasks,
         seconds: started.elapsed().as_secs_f64(),
     };
-    let path = args.run.run_dir.join("probe.json");
+    let path = args.run.run_dir.join(crate::run_dir::PROBE_JSON);
     std::fs::create_dir_all(&args.run.run_dir).with_context(|| format!("creating {}", args.run.run_dir.display()))?;
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("writing {}", path.display()))?;
     println!("{}", table(&report));

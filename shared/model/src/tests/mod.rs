@@ -5,8 +5,6 @@ mod policy;
 mod training;
 mod weights;
 
-use std::path::Path;
-
 use tch::{Device, Kind, Tensor};
 
 use super::Batch;
@@ -20,8 +18,7 @@ pub(super) fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
 }
 
 pub(super) fn smoke(variant: Variant) -> Config {
-    let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/smoke.toml"));
-    let mut config = Config::load(path, &[]).expect("smoke profile loads");
+    let mut config = protocol::testing::smoke(&[]);
     config.model.variant = variant;
     config
 }

@@ -19,9 +19,6 @@ pub use watch::{WatchConfig, WATCH_TOKEN_ENV};
 
 use serde::{Deserialize, Serialize};
 
-/// The resolved config a run directory holds: what the run trains with, every default filled in.
-pub const RESOLVED_TOML: &str = "config.toml";
-
 /// Everything one run needs, one section per component.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -102,10 +99,10 @@ impl Config {
         toml::to_string_pretty(self).expect("a validated Config always serialises")
     }
 
-    /// Write the resolved config as [`RESOLVED_TOML`] into a run directory (created if missing), through a
+    /// Write the resolved config as [`crate::run_dir::CONFIG_TOML`] into a run directory (created if missing), through a
     /// temporary file and a rename so a crash never leaves half a file.
     pub fn write_resolved(&self, run_dir: &Path) -> Result<PathBuf, ConfigError> {
-        let path = run_dir.join(RESOLVED_TOML);
+        let path = run_dir.join(crate::run_dir::CONFIG_TOML);
         let write = || -> std::io::Result<()> {
             std::fs::create_dir_all(run_dir)?;
             crate::atomic::write(&path, self.to_toml_string().as_bytes())
@@ -114,9 +111,14 @@ impl Config {
         Ok(path)
     }
 
+    /// The action vector of this playroom: one object slot per object.
+    pub fn action_layout(&self) -> crate::wire::ActionLayout {
+        crate::wire::ActionLayout::new(self.playroom.n_objects)
+    }
+
     /// Number of action dimensions: ego-motion (2) plus force and torque (6) per object slot.
     pub fn action_dim(&self) -> usize {
-        2 + 6 * self.playroom.n_objects
+        self.action_layout().dim()
     }
 
     /// Slices each actor contributes per batch (`batch_size / actors`: 32 / 16 = 2 in the paper).

@@ -1,8 +1,9 @@
 use super::*;
 
+/// The profile's TOML text (these tests parse it themselves).
 fn profile(name: &str) -> String {
-    let path = format!("{}/../../configs/{name}.toml", env!("CARGO_MANIFEST_DIR"));
-    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+    let path = crate::testing::profile_path(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 fn load(text: &str, sets: &[&str]) -> Result<Config, ConfigError> {

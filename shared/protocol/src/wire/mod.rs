@@ -12,10 +12,12 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::{Config, GroundTruth};
 
+mod action;
 pub mod credits;
 mod limits;
 mod preview;
 mod stats;
+pub use action::ActionLayout;
 pub use limits::{SliceLimits, ACTION_TOLERANCE, SHAPES};
 pub use preview::{Preview, PreviewHeader, PreviewLayout};
 pub use stats::PlayStats;

@@ -155,7 +155,7 @@ mod tests {
     use super::*;
 
     fn smoke() -> Config {
-        Config::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/smoke.toml")), &[]).unwrap()
+        crate::testing::smoke(&[])
     }
 
     fn encode(layout: &PreviewLayout, truth: &GroundTruth, action: &[f32], prev: Option<&[u8]>, frame: &[u8]) -> Vec<u8> {

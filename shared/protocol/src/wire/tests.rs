@@ -1,8 +1,7 @@
 use super::*;
 
 fn smoke() -> Config {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/smoke.toml");
-    Config::load(std::path::Path::new(path), &[]).unwrap()
+    crate::testing::smoke(&[])
 }
 
 fn slice(layout: &SliceLayout) -> HistorySlice {

@@ -1,4 +1,4 @@
-//! What a run directory holds, and when a command may start training in one (issue 13).
+//! When a command may start training in a run directory.
 //!
 //! A directory that already holds a run — rows in `metrics.csv` or a checkpoint — is only continued
 //! (`--resume`, with the run's config up to [`MAY_CHANGE_ON_RESUME`]) or replaced (`--fresh`, which
@@ -129,7 +129,7 @@ pub fn prepare(dir: &Path, config: &Config, mode: Start) -> Result<Option<PathBu
             None => Ok(None),
         },
         Start::Resume => {
-            let path = dir.join("config.toml");
+            let path = super::config_toml(dir);
             let old = match std::fs::read_to_string(&path) {
                 Ok(text) => text,
                 // Nothing to compare with: the learner starts the run (and says so).
@@ -152,7 +152,7 @@ pub fn prepare(dir: &Path, config: &Config, mode: Start) -> Result<Option<PathBu
 /// config.toml or logs/ alone is not a run: the launcher writes those before its learner starts.
 pub fn holds_run(dir: &Path) -> Result<Option<String>, RunDirError> {
     let mut what = Vec::new();
-    let metrics = dir.join("metrics.csv");
+    let metrics = dir.join(super::METRICS_CSV);
     match std::fs::File::open(&metrics) {
         Ok(f) => {
             let mut rows = 0usize;
@@ -168,7 +168,7 @@ pub fn holds_run(dir: &Path) -> Result<Option<String>, RunDirError> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
         Err(source) => return Err(RunDirError::Read { path: metrics, source }),
     }
-    let checkpoints = checkpoint::list(&dir.join("checkpoints"));
+    let checkpoints = checkpoint::list(&super::checkpoints(dir));
     if let Some(newest) = checkpoints.first() {
         let name = newest.file_name().unwrap_or_default().to_string_lossy();
         what.push(format!("{}, the newest {name}", count(checkpoints.len(), "checkpoint")));
@@ -266,8 +266,7 @@ mod tests {
     use std::time::Duration;
 
     fn smoke(sets: &[&str]) -> Config {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/smoke.toml");
-        Config::load(&path, &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap()
+        protocol::testing::smoke(sets)
     }
 
     #[test]

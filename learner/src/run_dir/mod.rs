@@ -1,0 +1,31 @@
+//! A run directory: the one owner of the files a run writes. The names are
+//! [`protocol::run_dir`]'s (the actor's tools write some of them too, re-exported here); the rows
+//! of the tables and their columns are in [`rows`], reading and writing them through the `csv`
+//! crate in [`table`], and when a command may start training in a directory in [`start`]. No other
+//! module spells a file or a column name; atomic writes go through `protocol::atomic`.
+
+pub mod rows;
+pub mod start;
+pub mod table;
+
+use std::path::{Path, PathBuf};
+
+pub use protocol::run_dir::*;
+pub use rows::{col, LossRow, MetricsRow, ValidationRow, PAGE_CURVES};
+pub use start::{config_differences, holds_run, prepare, Difference, RunDirError, Start, MAY_CHANGE_ON_RESUME};
+pub use table::{keep_rows_through, Appender, Table};
+
+/// `<dir>/checkpoints`.
+pub fn checkpoints(dir: &Path) -> PathBuf {
+    dir.join(CHECKPOINTS_DIR)
+}
+
+/// `<dir>/logs`.
+pub fn logs(dir: &Path) -> PathBuf {
+    dir.join(LOGS_DIR)
+}
+
+/// `<dir>/config.toml`, the resolved config the run trains with.
+pub fn config_toml(dir: &Path) -> PathBuf {
+    dir.join(CONFIG_TOML)
+}
