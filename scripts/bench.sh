@@ -39,6 +39,10 @@ BIN=target/release
 OUT=bench
 mkdir -p "$OUT/raw"
 STEPS=2000; ACTOR_STEPS=300; MESSAGES=2000; UPDATES=5
+# Which invocation wrote each section (bench/raw/<section>.run): figures that combine sections,
+# like pipeline_efficiency_16, are computed only from sections of one invocation.
+RUN_ID="$(date -u +%Y%m%dT%H%M%SZ)-$$"
+stamp() { echo "$RUN_ID" > "$OUT/raw/$1.run"; }
 if [ "$QUICK" = 1 ]; then STEPS=300; ACTOR_STEPS=60; MESSAGES=300; UPDATES=2; fi
 
 if want actor; then
@@ -46,6 +50,7 @@ if want actor; then
     echo "==> actor: playroom and full step, $profile profile"
     "$BIN/actor" bench --config "configs/$profile.toml" --steps "$STEPS" --actor-steps "$ACTOR_STEPS" \
       --json "$OUT/raw/actor_$profile.json" | tee "$OUT/raw/actor_$profile.txt"
+    stamp "actor_$profile"
   done
 fi
 
@@ -62,6 +67,7 @@ fi
 if want models; then
   echo "==> learner update vs PyTorch (and policy decisions), one thread"
   "$BIN/examples/bench_models" --updates "$UPDATES" --json "$OUT/raw/models.json" | tee "$OUT/raw/models.txt"
+  stamp models
 fi
 
 # RSS and private (Pss-based) memory of every process of one role, in MB, as JSON numbers.
@@ -101,6 +107,7 @@ EOF
     fi
     wait "$launcher" || true
   done
+  stamp scaling
 fi
 
 echo "==> report"

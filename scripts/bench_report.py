@@ -50,6 +50,15 @@ def run_figures(path, warm_up):
     }
 
 
+def run_id(bench_dir, part):
+    """The bench.sh invocation that wrote a section (bench/raw/<part>.run), or None."""
+    try:
+        with open(os.path.join(bench_dir, "raw", f"{part}.run")) as f:
+            return f.read().strip() or None
+    except OSError:
+        return None
+
+
 def machine():
     cpu = "unknown"
     try:
@@ -94,8 +103,12 @@ def main():
     # what the cores could do with the parts measured in this same run: each update costs one
     # learner update plus actors x gather_per_batch actor steps (at the profile's own T), so the
     # ideal is cores / (update s + steps per update x step s).
+    # Only from parts of one bench.sh invocation: `--only models` after a whole run would otherwise
+    # mix a new update time with an old updates/s.
+    runs = {part: run_id(args.dir, part) for part in ["actor_cpu", "models", "scaling"]}
+    one_run = None not in runs.values() and len(set(runs.values())) == 1
     update_ms, step_rate, rate16 = (out.get(k) for k in ["learner_update_ms_cpu", "actor_steps_per_s_cpu", "scaling_updates_per_s_16"])
-    if update_ms and step_rate and rate16:
+    if update_ms and step_rate and rate16 and one_run:
         import tomllib
         with open("configs/cpu.toml", "rb") as f:
             gather = tomllib.load(f).get("training", {}).get("gather_per_batch", 3)
@@ -175,6 +188,10 @@ def main():
                   f"{out['pipeline_steps_per_update_16']} env steps per update (16 actors × gather_per_batch)",
                   f"- ideal: {cores} cores / (update + steps × step) = {fmt(out['pipeline_ideal_updates_per_s_16'])} updates/s; "
                   f"measured: {fmt(out['scaling_updates_per_s_16'])} updates/s; efficiency {fmt(out['pipeline_efficiency_16'])}", ""]
+    elif not one_run:
+        lines += ["## Pipeline (16 actors, cpu profile, its own T)", "",
+                  "- not computed: it needs the actor, models and scaling sections of one `scripts/bench.sh` run, and this "
+                  f"directory has ({', '.join(k + ' from ' + (v or 'no run') for k, v in runs.items())}); run it without `--only`.", ""]
     lines += ["## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
         lines.append(f"- `{k}`: {fmt(out.get(k))} MB")
