@@ -77,6 +77,17 @@ TORCH_DIR="$(echo "$VENV"/lib/python3*/site-packages/torch)"
 # --- 3. Release build ------------------------------------------------------------------------------
 if [ "$BUILD" = 1 ]; then
   step "building the workspace (release; the first build takes about 10 minutes on 2 cores)"
-  cargo build --release --workspace --bins --quiet
+  if [ "$QUIET" = 1 ]; then
+    # Quiet (launch.sh) still says so when the build has real work, e.g. after `cargo test`, whose
+    # dev-dependencies rebuild shared crates (about 2 minutes); a no-op build says nothing.
+    cargo build --release --workspace --bins --quiet &
+    build=$!
+    ( sleep 3; kill -0 "$build" 2>/dev/null && echo "==> building the workspace (release): sources or dependencies changed since the last build" ) &
+    notice=$!
+    wait "$build"
+    kill "$notice" 2>/dev/null || true
+  else
+    cargo build --release --workspace --bins --quiet
+  fi
 fi
 trap - ERR
