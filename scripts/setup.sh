@@ -78,14 +78,16 @@ TORCH_DIR="$(echo "$VENV"/lib/python3*/site-packages/torch)"
 if [ "$BUILD" = 1 ]; then
   step "building the workspace (release; the first build takes about 10 minutes on 2 cores)"
   if [ "$QUIET" = 1 ]; then
-    # Quiet (launch.sh) still says so when the build has real work, e.g. after `cargo test`, whose
-    # dev-dependencies rebuild shared crates (about 2 minutes); a no-op build says nothing.
-    cargo build --release --workspace --bins --quiet &
-    build=$!
-    ( sleep 3; kill -0 "$build" 2>/dev/null && echo "==> building the workspace (release): sources or dependencies changed since the last build" ) &
+    # Quiet (launch.sh) still says so when the build has real work (a first build, or a rebuild
+    # after changes); a no-op build says nothing. Cargo runs in the foreground, so Ctrl-C stops it;
+    # the notice's sleep holds no output open, so callers reading to the end do not wait for it.
+    { sleep 3 </dev/null >/dev/null 2>&1; echo "==> building the workspace (release; the first build takes about 10 minutes on 2 cores)"; } &
     notice=$!
-    wait "$build"
+    built=0
+    cargo build --release --workspace --bins --quiet || built=$?
     kill "$notice" 2>/dev/null || true
+    wait "$notice" 2>/dev/null || true
+    (exit "$built")
   else
     cargo build --release --workspace --bins --quiet
   fi
