@@ -95,8 +95,9 @@ def main():
     # Ideal: one actor's own single-core step rate (the step benchmark) times the cores the actors
     # can use. One actor in a run is throttled by the learner's credits, not by its core, so the
     # 1-actor run is no baseline; the learner shares the cores, so efficiency < 1 is expected.
+    # Only when the actor and scaling sections come from one bench.sh invocation (bench/raw/*.run).
     base = out.get("actor_steps_per_s_cpu")
-    if base:
+    if base and run_id(args.dir, "actor_cpu") is not None and run_id(args.dir, "actor_cpu") == run_id(args.dir, "scaling"):
         for n, fig in scaling.items():
             out[f"scaling_efficiency_{n}"] = fig["env_steps_per_s"] / (base * min(n, cores))
     # Pipeline efficiency: updates/s of `learner launch` with 16 actors on the cpu profile against
@@ -127,7 +128,7 @@ def main():
             out["learner_pss_mb"] = m["learner_pss_kb"] / 1024
         out["shm_mb_16"] = m["dev_shm_kb"] / 1024
     # The keys users rely on are always present (null where a part was skipped or failed).
-    for key in REQUIRED:
+    for key in REQUIRED + ["pipeline_efficiency_16"]:
         out.setdefault(key, None)
     with open(os.path.join(args.dir, "report.json"), "w") as f:
         json.dump(out, f, indent=1, sort_keys=True)
@@ -181,7 +182,7 @@ def main():
     for n, fig in sorted(scaling.items()):
         lines.append(f"| {n} | {fig['env_steps_per_s']:.0f} | {fig['updates_per_s']:.2f} | {fmt(out.get(f'scaling_efficiency_{n}'))} | {fig['idle_share']:.3f} | {fig['policy_lag_p99']:.0f} |")
     lines += ["", "Ideal = the full actor step's single-core rate (above) × min(actors, cores); the learner shares the cores.", ""]
-    if "pipeline_efficiency_16" in out:
+    if out.get("pipeline_efficiency_16") is not None:
         step_ms = 1e3 / out["actor_steps_per_s_cpu"]
         lines += ["## Pipeline (16 actors, cpu profile, its own T)", "",
                   f"- learner update: {fmt(out['learner_update_ms_cpu'])} ms; actor step: {fmt(step_ms)} ms; "
