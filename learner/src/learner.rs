@@ -137,11 +137,11 @@ impl Learner {
         let batcher = Batcher::new(&config);
         // The updates past the checkpoint are trained again: their rows go.
         let (metrics, last_wall_s) = Metrics::open(&run_dir, counters.policy_version).context("opening metrics")?;
-        validation::keep_rows_through(&run_dir, counters.policy_version).context("trimming validation.csv")?;
+        validation::keep_rows_through(&run_dir, counters.policy_version).with_context(|| format!("trimming {}", run_dir::VALIDATION_CSV))?;
         // Checkpoints from before wall_s was kept: the clock continues from the metrics instead.
         let wall_before = if counters.wall_s > 0.0 { counters.wall_s } else { last_wall_s.unwrap_or(0.0) };
         let validator = Validator::load_or_warn(std::path::Path::new(&config.evaluation.dataset_dir), &run_dir);
-        let loss_log = config.evaluation.record_losses.then(|| LossLog::open(&run_dir)).transpose().context("opening losses.csv")?;
+        let loss_log = config.evaluation.record_losses.then(|| LossLog::open(&run_dir)).transpose().with_context(|| format!("opening {}", run_dir::LOSSES_CSV))?;
         let now = Instant::now();
         let totals = counters.play;
         let refused_before = Refused(std::array::from_fn(|i| counters.refused.get(SliceError::REASONS[i]).copied().unwrap_or(0)));
@@ -260,7 +260,7 @@ impl Learner {
                         );
                     }
                     if let Some(log) = &mut self.loss_log {
-                        log.record(header, sample.payload(), &self.layout).context("writing losses.csv")?;
+                        log.record(header, sample.payload(), &self.layout).with_context(|| format!("writing {}", run_dir::LOSSES_CSV))?;
                     }
                 }
                 Err(e) => {

@@ -234,7 +234,7 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
     let fig5 = args.out.join(run_dir::SELFPRED_FIGURE5_PNG);
     figure5(&shots, p, g, top, every)?.save(&fig5).with_context(|| format!("writing {}", fig5.display()))?;
     let maps = args.out.join(run_dir::SELFPRED_MAPS_JSON);
-    std::fs::write(&maps, serde_json::to_string_pretty(&summary)?).with_context(|| format!("writing {}", maps.display()))?;
+    protocol::atomic::write(&maps, serde_json::to_string_pretty(&summary)?.as_bytes()).with_context(|| format!("writing {}", maps.display()))?;
     println!(
         "{} steps -> {} (frame | σ over forward speed × yaw rate | σ over force z × force x on slot 0; colour scale 0..{top:.3}) and {}",
         summary.len(),
@@ -279,7 +279,7 @@ mod tests {
         let fig5 = image::open(args.out.join("figure5.png")).unwrap();
         assert!(fig5.width() >= 600, "the Figure 5 view of the rollout");
         // Weights of another variant are refused, naming it.
-        let other = protocol::Config::load(&smoke, &["model.variant=\"LF-SP\"".into()]).unwrap();
+        let other = protocol::testing::smoke(&["model.variant=\"LF-SP\""]);
         std::fs::write(&weights, Models::new(&other, tch::Device::Cpu).weights_to_bytes()).unwrap();
         let e = selfpred(&args).unwrap_err();
         assert!(format!("{e:#}").contains("LF-SP"), "{e:#}");

@@ -43,10 +43,6 @@ impl RunState {
     }
 }
 
-// evaluated.json is the file a run's evaluation writes last, naming the checkpoint it evaluated: a
-// step that failed or was interrupted before it leaves the run to evaluate again. Committed with
-// the run.
-
 /// The policy_version the run's last finished evaluation was made from.
 fn evaluated_at(dir: &Path) -> Option<u64> {
     let text = std::fs::read_to_string(dir.join(run_dir::EVALUATED_JSON)).ok()?;

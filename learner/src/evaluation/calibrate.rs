@@ -341,7 +341,8 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
         print!("{}", windows_table(&calibration.windows, &bins));
     }
     let path = args.run_dir.join(run_dir::CALIBRATION_JSON);
-    std::fs::write(&path, serde_json::to_string_pretty(&calibration)? + "\n").with_context(|| format!("writing {}", path.display()))?;
+    // Atomic: the campaign reads it back (`proposed_c`) to train the next run with.
+    protocol::atomic::write(&path, (serde_json::to_string_pretty(&calibration)? + "\n").as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     println!("wrote {}", path.display());
     Ok(calibration)
 }

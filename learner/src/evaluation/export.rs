@@ -31,7 +31,7 @@ pub fn export(args: &ExportArgs) -> Result<PathBuf> {
             (path.clone(), c, s)
         }
         None => checkpoint::newest(&crate::run_dir::checkpoints(&args.run.run_dir))
-            .with_context(|| format!("no valid checkpoint in {}/checkpoints", args.run.run_dir.display()))?,
+            .with_context(|| format!("no valid checkpoint in {}", crate::run_dir::checkpoints(&args.run.run_dir).display()))?,
     };
     trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
     let out = args.out.clone().unwrap_or_else(|| args.run.run_dir.join(crate::run_dir::WEIGHTS_SAFETENSORS));

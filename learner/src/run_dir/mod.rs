@@ -2,7 +2,8 @@
 //! [`protocol::run_dir`]'s (the actor's tools write some of them too, re-exported here); the rows
 //! of the tables and their columns are in [`rows`], reading and writing them through the `csv`
 //! crate in [`table`], and when a command may start training in a directory in [`start`]. No other
-//! module spells a file or a column name; atomic writes go through `protocol::atomic`.
+//! module spells a file or a column name, except `checkpoint`, which names its own files with their
+//! format; whole-file writes go through `protocol::atomic`.
 
 pub mod rows;
 pub mod start;

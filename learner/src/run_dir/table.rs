@@ -180,17 +180,34 @@ impl Appender {
 }
 
 /// Cut an unterminated last line (a row a crash left half-written) off the file at `path`, if it
-/// has one; a missing file is left missing.
+/// has one; a missing file is left missing. Reads back from the end only as far as the last
+/// newline: losses.csv of a long run is large.
 fn cut_unterminated_tail(path: &Path) -> std::io::Result<()> {
-    let bytes = match std::fs::read(path) {
-        Ok(bytes) => bytes,
+    use std::io::{Read as _, Seek, SeekFrom};
+    let mut file = match std::fs::OpenOptions::new().read(true).write(true).open(path) {
+        Ok(file) => file,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
         Err(e) => return Err(e),
     };
-    let keep = terminated(&bytes).len();
-    if keep < bytes.len() {
-        tracing::warn!(path = %path.display(), bytes = bytes.len() - keep, "cutting off an unterminated last line");
-        std::fs::OpenOptions::new().write(true).open(path)?.set_len(keep as u64)?;
+    let len = file.metadata()?.len();
+    let mut end = len;
+    let mut chunk = vec![0u8; 64 * 1024];
+    let keep = loop {
+        if end == 0 {
+            break 0;
+        }
+        let start = end.saturating_sub(chunk.len() as u64);
+        let part = &mut chunk[..(end - start) as usize];
+        file.seek(SeekFrom::Start(start))?;
+        file.read_exact(part)?;
+        if let Some(i) = part.iter().rposition(|&b| b == b'\n') {
+            break start + i as u64 + 1;
+        }
+        end = start;
+    };
+    if keep < len {
+        tracing::warn!(path = %path.display(), bytes = len - keep, "cutting off an unterminated last line");
+        file.set_len(keep)?;
     }
     Ok(())
 }
@@ -277,5 +294,12 @@ mod tests {
         std::fs::write(&path, "update,loss\n1,0.5\n2").unwrap();
         Appender::open(&path, &["update", "loss"]).unwrap().append(["30", "0.25"]).unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "update,loss\n1,0.5\n30,0.25\n", "not update 230");
+        // A torn tail longer than the chunk the cut reads back in, and a file without any newline.
+        std::fs::write(&path, format!("update,loss\n1,0.5\n{}", "9".repeat(200_000))).unwrap();
+        Appender::open(&path, &["update", "loss"]).unwrap().append(["2", "0.4"]).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "update,loss\n1,0.5\n2,0.4\n");
+        std::fs::write(&path, "upd").unwrap();
+        Appender::open(&path, &["update", "loss"]).unwrap().append(["1", "0.5"]).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "update,loss\n1,0.5\n", "a torn header is cut and written again");
     }
 }

@@ -19,9 +19,6 @@ use anyhow::{Context, Result};
 use protocol::config::{WatchConfig, WATCH_TOKEN_ENV};
 use protocol::ConfigArgs;
 
-// watch.url holds the URL the page got (one line), written once it listens: with `watch.port = 0`
-// the only way to learn the port. The launcher prints it.
-
 /// Options of `learner watch`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct WatchArgs {
@@ -93,7 +90,7 @@ async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::
     let port = listener.local_addr()?.port();
     let _ = app.hosts.set(server::own_hosts(&watch.address, port));
     let url = watch.url(port);
-    protocol::atomic::replace(&run_dir.join(crate::run_dir::WATCH_URL), format!("{url}\n").as_bytes()).context("writing watch.url")?;
+    protocol::atomic::replace(&run_dir.join(crate::run_dir::WATCH_URL), format!("{url}\n").as_bytes()).with_context(|| format!("writing {}", crate::run_dir::WATCH_URL))?;
     tracing::info!(%url, token = app.token.is_some(), "the live page is up");
     let stopped = async {
         while !protocol::termination::requested() {

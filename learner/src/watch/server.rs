@@ -162,7 +162,7 @@ async fn curves(State(app): State<Arc<App>>) -> Response {
     let mut curves = app.curves.lock().expect("curves lock");
     match curves.refresh() {
         Ok(()) => Json(curves.reply()).into_response(),
-        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, Json(CurvesError { error: format!("reading metrics.csv: {e}") })).into_response(),
+        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, Json(CurvesError { error: format!("reading {}: {e}", crate::run_dir::METRICS_CSV) })).into_response(),
     }
 }
 

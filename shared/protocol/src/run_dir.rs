@@ -17,8 +17,9 @@
 //!   watch.url             where the live page of the run listens
 //!   evaluated.json        the policy_version a campaign's evaluation finished at
 //!   replay.gif            a trained agent's video (`actor replay`)
-//!   checkpoints/          ckpt-<policy_version>.bin
-//!   logs/                 learner.log, actor-<id>.log, bridge.log
+//!   checkpoints/          ckpt-<policy_version>.bin (named by the learner's checkpoint module,
+//!                         which owns their format)
+//!   logs/                 learner.log, actor-<id>.log, watch.log, bridge.log
 //!   tb/                   TensorBoard events
 //!   selfpred/             figure5.png, maps.json, example.png, step_NNNN.png (`actor selfpred`)
 //! ```
@@ -33,7 +34,11 @@ pub const CALIBRATION_JSON: &str = "calibration.json";
 pub const PROBE_JSON: &str = "probe.json";
 pub const WEIGHTS_SAFETENSORS: &str = "weights.safetensors";
 pub const PROCESSES_JSON: &str = "processes.json";
+/// The URL the live page got (one line), written once it listens: with `watch.port = 0` the only
+/// way to learn the port. The launcher prints it.
 pub const WATCH_URL: &str = "watch.url";
+/// What a campaign's evaluation writes last, naming the checkpoint it evaluated: a step that failed
+/// or was interrupted before it leaves the run to evaluate again. Committed with the run.
 pub const EVALUATED_JSON: &str = "evaluated.json";
 pub const REPLAY_GIF: &str = "replay.gif";
 pub const CHECKPOINTS_DIR: &str = "checkpoints";

@@ -93,7 +93,7 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
                 (path.clone(), c, s)
             }
             None => checkpoint::newest(&crate::run_dir::checkpoints(&args.run.run_dir)).with_context(|| {
-                format!("no valid checkpoint in {}/checkpoints (use --checkpoint or --untrained)", args.run.run_dir.display())
+                format!("no valid checkpoint in {} (use --checkpoint or --untrained)", crate::run_dir::checkpoints(&args.run.run_dir).display())
             })?,
         };
         trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
@@ -152,7 +152,7 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     };
     let path = args.run.run_dir.join(crate::run_dir::PROBE_JSON);
     std::fs::create_dir_all(&args.run.run_dir).with_context(|| format!("creating {}", args.run.run_dir.display()))?;
-    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("writing {}", path.display()))?;
+    protocol::atomic::write(&path, (serde_json::to_string_pretty(&report)? + "\n").as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     println!("{}", table(&report));
     println!("wrote {}", path.display());
     Ok(report)
