@@ -137,7 +137,7 @@ pub fn metrics(run_dir: &Path) -> learner::run_dir::Table {
 
 /// The finite values of a column, in row order (none if the table lacks the column).
 pub fn column(rows: &learner::run_dir::Table, name: &str) -> Vec<f64> {
-    rows.column(name).unwrap_or_default().iter().copied().filter(|v| v.is_finite()).collect()
+    rows.finite(name)
 }
 
 /// iceoryx2 files in /dev/shm.

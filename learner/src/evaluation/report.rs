@@ -88,21 +88,16 @@ const PAPER: [(&str, &str, [f64; 5]); 10] = [
     ("recognition acc (%)", "recognition_acc", [13.0, 21.99, 12.3, 28.5, 18.7]),
 ];
 
-/// Finite values of a column (none if the table lacks it).
-fn values(table: &Table, name: &str) -> Vec<f64> {
-    table.column(name).unwrap_or_default().iter().copied().filter(|v| v.is_finite()).collect()
-}
-
 /// Share of play-state steps over the last tenth of the run's updates, in % — the state the agent
 /// reached, as the paper's "object frequency" reports it at the end of training.
 fn object_frequency(metrics: &Table) -> Option<f64> {
-    let v = values(&metrics.tail(metrics.len().div_ceil(10)), col::PLAY_FREQUENCY);
+    let v = metrics.tail(metrics.len().div_ceil(10)).finite(col::PLAY_FREQUENCY);
     (!v.is_empty()).then(|| 100.0 * v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// The learner's time summed over its incarnations: `wall_s` restarts at 0 when a run resumes.
 fn trained_minutes(metrics: &Table) -> Option<f64> {
-    let walls = values(metrics, col::WALL_S);
+    let walls = metrics.finite(col::WALL_S);
     let last = *walls.last()?;
     let before_restarts: f64 = walls.windows(2).filter(|w| w[1] < w[0]).map(|w| w[0]).sum();
     Some((before_restarts + last) / 60.0)
@@ -133,9 +128,9 @@ pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
         .filter_map(|i| Some((validation.get(i, col::UPDATE)? as u64, validation.get(i, col::F_ACC_HARD), validation.get(i, col::TAU_ACC_HARD))))
         .collect();
     let last = validation.tail(VALIDATION_ROWS);
-    f.validated_at = values(&last, col::UPDATE).into_iter().map(|u| u as u64).collect();
+    f.validated_at = last.finite(col::UPDATE).into_iter().map(|u| u as u64).collect();
     let pct = |k: &str| {
-        let v = values(&last, k);
+        let v = last.finite(k);
         (!v.is_empty()).then(|| 100.0 * v.iter().sum::<f64>() / v.len() as f64)
     };
     f.v_fwd_acc_easy = pct(col::V_FWD_ACC_EASY);

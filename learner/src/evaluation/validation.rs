@@ -253,7 +253,7 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
 /// The `update` column of an existing validation.csv.
 fn validated_updates(csv: &Path) -> std::collections::HashSet<u64> {
     let table = Table::read_or_empty(csv);
-    table.column(col::UPDATE).unwrap_or_default().iter().filter(|u| u.is_finite()).map(|&u| u as u64).collect()
+    table.finite(col::UPDATE).into_iter().map(|u| u as u64).collect()
 }
 
 #[cfg(test)]

@@ -130,22 +130,22 @@ impl ValidationRow {
         col::V_THETA_ACC_HARD, col::F_ACC_HARD, col::TAU_ACC_HARD,
     ];
 
-    /// The row's cells, in the order of [`ValidationRow::COLUMNS`].
-    pub fn cells(&self) -> Vec<String> {
-        let values = [
+    /// The figures after `update`, in the order of [`ValidationRow::COLUMNS`].
+    fn figures(&self) -> [f64; 8] {
+        [
             self.easy_loss, self.hard_loss, self.v_fwd_acc_easy, self.v_theta_acc_easy, self.v_fwd_acc_hard,
             self.v_theta_acc_hard, self.f_acc_hard, self.tau_acc_hard,
-        ];
-        std::iter::once(self.update.to_string()).chain(values.into_iter().map(cell)).collect()
+        ]
+    }
+
+    /// The row's cells, in the order of [`ValidationRow::COLUMNS`].
+    pub fn cells(&self) -> Vec<String> {
+        std::iter::once(self.update.to_string()).chain(self.figures().into_iter().map(cell)).collect()
     }
 
     /// The figures as TensorBoard scalars, `validation/<column>`.
     pub fn scalars(&self) -> Vec<(String, f64)> {
-        let values = [
-            self.easy_loss, self.hard_loss, self.v_fwd_acc_easy, self.v_theta_acc_easy, self.v_fwd_acc_hard,
-            self.v_theta_acc_hard, self.f_acc_hard, self.tau_acc_hard,
-        ];
-        Self::COLUMNS[1..].iter().map(|c| format!("validation/{c}")).zip(values).collect()
+        Self::COLUMNS[1..].iter().map(|c| format!("validation/{c}")).zip(self.figures()).collect()
     }
 }
 

@@ -121,6 +121,11 @@ impl Table {
         self.names.iter().position(|n| n == name).map(|i| self.columns[i].as_slice())
     }
 
+    /// The finite values of column `name`, in row order (none if the table lacks the column).
+    pub fn finite(&self, name: &str) -> Vec<f64> {
+        self.column(name).unwrap_or_default().iter().copied().filter(|v| v.is_finite()).collect()
+    }
+
     /// The value in row `row` of column `name`, if the column exists and the value is finite.
     pub fn get(&self, row: usize, name: &str) -> Option<f64> {
         self.column(name)?.get(row).copied().filter(|v| v.is_finite())
