@@ -2,7 +2,7 @@
 """One learner update (L_ID + L_LF + L_Λ, element-wise clip, Adam) in PyTorch on the network of
 shared/model/src/, for comparison with the Rust learner (shared/model/examples/bench_models.rs runs this).
 
-Usage: bench_pytorch.py --arch JSON --variant ID-SP --bins 0.28 --batch 32 --threads 1 --iters 5
+Usage: bench_pytorch.py --arch JSON --variant ID-SP --bins 0.28 --batch 32 --threads 1 --iters 5 [--channels-last]
 Prints `ms_per_update=<median>`."""
 
 import argparse
@@ -29,6 +29,7 @@ def main():
     p.add_argument("--warmup", type=int, default=1)
     p.add_argument("--lr", type=float, default=1e-4)
     p.add_argument("--clip", type=float, default=1.0)
+    p.add_argument("--channels-last", action="store_true", help="lay the encoders' activations out channels-last, as ours do")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -36,6 +37,7 @@ def main():
     bins = [float(b) for b in args.bins.split(",") if b]
     frozen = args.variant.startswith("IDRW")
     models = Models(arch, latent_future=args.variant == "LF-SP")
+    models.wm.encoder.channels_last = models.sm.encoder.channels_last = args.channels_last
     params = [p for n, p in models.named_parameters() if not (frozen and n.startswith("wm.encoder."))]
     opt = torch.optim.Adam(params, lr=args.lr)
     B, H, W, A, T = args.batch, arch["image_height"], arch["image_width"], arch["action_dim"], arch["horizon"]

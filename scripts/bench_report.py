@@ -174,9 +174,9 @@ def main():
         g = lambda k: out.get(f"bridge_{k}_{p}")
         lines.append(f"| {p} | {fmt(g('local_p50_us_slice'))} / {fmt(g('local_p99_us_slice'))} | {fmt(g('remote_p50_us_slice'))} / {fmt(g('remote_p99_us_slice'))} | "
                      f"{fmt(g('added_latency_us_p50'))} | {fmt(g('local_slices_per_s'))} | {fmt(g('remote_slices_per_s'))} | {fmt(g('throughput_vs_local'))} | {fmt(g('remote_mb_per_s'))} |")
-    lines += ["", "## Learner update at batch 32 (ms, one thread)", "", "| profile | ours | PyTorch | ratio | PyTorch, our malloc setting | ratio |", "|---|---|---|---|---|---|"]
+    lines += ["", "## Learner update at batch 32 (ms, one thread)", "", "| profile | ours | PyTorch | ratio | PyTorch, our malloc setting | ratio | PyTorch, channels-last (our layout) | ratio |", "|---|---|---|---|---|---|---|---|"]
     for p in ["cpu", "paper"]:
-        lines.append(f"| {p} | {fmt(out.get('learner_update_ms_' + p))} | {fmt(out.get('pytorch_update_ms_' + p))} | {fmt(out.get('learner_ratio_vs_pytorch_' + p))} | {fmt(out.get('pytorch_update_ms_same_malloc_' + p))} | {fmt(out.get('learner_ratio_vs_pytorch_same_malloc_' + p))} |")
+        lines.append(f"| {p} | {fmt(out.get('learner_update_ms_' + p))} | {fmt(out.get('pytorch_update_ms_' + p))} | {fmt(out.get('learner_ratio_vs_pytorch_' + p))} | {fmt(out.get('pytorch_update_ms_same_malloc_' + p))} | {fmt(out.get('learner_ratio_vs_pytorch_same_malloc_' + p))} | {fmt(out.get('pytorch_update_ms_channels_last_' + p))} | {fmt(out.get('learner_ratio_vs_pytorch_channels_last_' + p))} |")
     lines += ["", f"## Scaling (cpu profile, `learner launch`, {cores} cores; rates after {args.warm_up:.0f} s of warm-up)", "",
               "| actors | env steps/s | updates/s | efficiency vs ideal | learner idle | policy lag p99 |", "|---|---|---|---|---|---|"]
     for n, fig in sorted(scaling.items()):

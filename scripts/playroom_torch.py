@@ -24,6 +24,9 @@ class Encoder(nn.Module):
         for name, layer in layers.items():
             self.add_module(name, layer)
         self.n, self.frames_in = len(channels), frames_in
+        # Lay activations out channels-last, as shared/model/src/encoder.rs does (same values; for
+        # bench_pytorch.py --channels-last, so our layout can be compared with PyTorch's on it).
+        self.channels_last = False
         self.top_dim = cin * h * w
         self.fc = nn.Linear(self.top_dim, latent_dim)
 
@@ -33,6 +36,8 @@ class Encoder(nn.Module):
             frames_u8 = frames_u8.unsqueeze(1).expand(-1, self.frames_in, -1, -1, -1)
         N, k, H, W, _ = frames_u8.shape
         x = frames_u8.permute(0, 1, 4, 2, 3).reshape(N, 3 * k, H, W).float().contiguous() / 255.0
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
         for i in range(self.n):
             x = F.relu(getattr(self, f"conv{i}")(x))
             if self.pools[i]:

@@ -92,17 +92,30 @@ fn update_ms(config: &Config, updates: usize) -> f64 {
     })
 }
 
-/// `same_malloc`: give the Python process the allocator setting `init_torch` gives ours.
-fn pytorch_ms(config: &Config, updates: usize, same_malloc: bool) -> anyhow::Result<f64> {
+/// How the PyTorch update is run beside ours.
+#[derive(Clone, Copy, PartialEq)]
+enum PyTorchRun {
+    /// Stock PyTorch: contiguous (NCHW) activations, its own malloc setting.
+    Stock,
+    /// With the allocator setting `init_torch` gives ours.
+    SameMalloc,
+    /// With channels-last activations, as our encoder lays them out.
+    ChannelsLast,
+}
+
+fn pytorch_ms(config: &Config, updates: usize, run: PyTorchRun) -> anyhow::Result<f64> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let arch = serde_json::to_string(&model::Architecture::from_config(config))?;
     let bins: Vec<String> = config.policy.loss_bins.iter().map(f64::to_string).collect();
     let mut command = std::process::Command::new(root.join(".venv/bin/python"));
-    if same_malloc {
+    command.arg(root.join("scripts/bench_pytorch.py"));
+    if run == PyTorchRun::ChannelsLast {
+        command.arg("--channels-last");
+    }
+    if run == PyTorchRun::SameMalloc {
         command.env("MALLOC_MMAP_MAX_", "0").env("MALLOC_TRIM_THRESHOLD_", i32::MAX.to_string());
     }
     let out = command
-        .arg(root.join("scripts/bench_pytorch.py"))
         .args(["--arch", &arch, "--variant", config.model.variant.name(), "--bins", &bins.join(",")])
         .args(["--batch", &config.training.batch_size.to_string(), "--threads", "1", "--iters", &updates.to_string()])
         .args(["--lr", &config.training.learning_rate.to_string(), "--clip", &config.training.grad_clip.to_string()])
@@ -158,19 +171,27 @@ fn main() -> anyhow::Result<()> {
         put("learner_update_ms", ours);
         println!("learner update, batch {} (ours, tch):                      {ours:8.1} ms", config.training.batch_size);
         if !args.no_pytorch {
-            match pytorch_ms(&config, args.updates, false).and_then(|a| Ok((a, pytorch_ms(&config, args.updates, true)?))) {
-                Ok((stock, tuned)) => {
+            let runs = [PyTorchRun::Stock, PyTorchRun::SameMalloc, PyTorchRun::ChannelsLast];
+            match runs.map(|run| pytorch_ms(&config, args.updates, run)) {
+                [Ok(stock), Ok(tuned), Ok(channels_last)] => {
                     let b = config.training.batch_size;
                     println!("learner update, batch {b} (PyTorch, stock malloc):          {stock:8.1} ms");
                     println!("learner update, batch {b} (PyTorch, our malloc setting):    {tuned:8.1} ms");
+                    println!("learner update, batch {b} (PyTorch, channels-last):         {channels_last:8.1} ms");
                     println!("ratio ours / PyTorch stock:                                 {:8.3}", ours / stock);
                     println!("ratio ours / PyTorch with our malloc setting:               {:8.3}", ours / tuned);
+                    println!("ratio ours / PyTorch with channels-last:                    {:8.3}", ours / channels_last);
                     put("pytorch_update_ms", stock);
                     put("pytorch_update_ms_same_malloc", tuned);
+                    put("pytorch_update_ms_channels_last", channels_last);
                     put("learner_ratio_vs_pytorch", ours / stock);
                     put("learner_ratio_vs_pytorch_same_malloc", ours / tuned);
+                    put("learner_ratio_vs_pytorch_channels_last", ours / channels_last);
                 }
-                Err(e) => println!("PyTorch comparison unavailable: {e:#}"),
+                [a, b, c] => {
+                    let e = [a, b, c].into_iter().find_map(Result::err).expect("one run failed");
+                    println!("PyTorch comparison unavailable: {e:#}");
+                }
             }
         }
     }

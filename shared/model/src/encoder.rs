@@ -44,6 +44,11 @@ pub(crate) fn linear(p: nn::Path, inputs: i64, outputs: i64) -> nn::Linear {
     nn::linear(p, inputs, outputs, config)
 }
 
+/// The same tensor [N,C,H,W] with its values laid out channels-last ([N,H,W,C] in memory).
+fn channels_last(x: &Tensor) -> Tensor {
+    x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
+}
+
 /// Spatial size after one 2×2, stride-2 max-pool with `ceil_mode` (so a 1-pixel map stays 1).
 fn pooled(side: i64) -> i64 {
     (side + 1) / 2
@@ -103,8 +108,15 @@ impl Encoder {
     }
 
     /// u8 frames [N,H,W,3], or windows [N,k,H,W,3] with k = `frames_in`, → float [N,3k,H,W] in
-    /// [0, 1], contiguous so convs take the NCHW kernels. A multi-frame encoder given single frames
-    /// sees each as a still window (the frame k times).
+    /// [0, 1], channel index 3·frame + colour. The values are laid out channels-last in memory
+    /// ([N,H,W,3k], viewed as NCHW): libtorch then runs every conv, ReLU and pool of the stack on
+    /// that layout, which is what oneDNN's convolutions and the CPU max-pool are fast on. The same
+    /// values as the contiguous NCHW layout (logical indexing does not change with strides); only
+    /// the order of the convolutions' sums does, within the PyTorch parity check's 1e-4. Measured
+    /// on the cpu profile, one thread, old and new binaries alternated: a learner update at batch 32
+    /// 157 → 109 ms (0.70×; the stock NCHW max-pool alone was a tenth of it), the early-fusion
+    /// window's loss 0.79× (notes/issues.md, issue 14, session 14). A multi-frame encoder given
+    /// single frames sees each as a still window (the frame k times).
     pub fn preprocess(&self, frames: &Tensor) -> Tensor {
         let size = frames.size();
         let windows = if size.len() == 4 {
@@ -114,7 +126,17 @@ impl Encoder {
         }; // [N,k,H,W,3]
         let s = windows.size();
         assert_eq!(s[1], self.frames_in, "encoder takes {} frames per input, got {:?}", self.frames_in, s);
-        windows.permute([0, 1, 4, 2, 3]).reshape([s[0], 3 * s[1], s[2], s[3]]).to_kind(Kind::Float).contiguous() / 255.0
+        let nhwc = windows.permute([0, 2, 3, 1, 4]).reshape([s[0], s[2], s[3], 3 * s[1]]).to_kind(Kind::Float) / 255.0; // [N,H,W,3k]
+        nhwc.permute([0, 3, 1, 2]) // [N,3k,H,W], channels-last strides
+    }
+
+    /// Whether libtorch runs a 3×3 conv of this input through its im2col kernel rather than oneDNN:
+    /// a single input of fewer than 20,480 values (its heuristic in `ConvParams::use_mkldnn`), here
+    /// the actor's one RGB frame at 64×64. That kernel is slow on channels-last input (the encode of
+    /// one frame took 1.08× the all-contiguous time), so such a first layer runs on the contiguous
+    /// layout and hands its output on channels-last (0.83× the all-contiguous time).
+    fn takes_im2col(x: &Tensor) -> bool {
+        x.size()[0] == 1 && x.numel() < 20_480
     }
 
     /// Conv stack on preprocessed input; calls `each` with every conv layer's output (after ReLU
@@ -124,7 +146,11 @@ impl Encoder {
         for (i, conv) in self.convs.iter().enumerate() {
             // ReLU in place: the conv output is ours alone, and conv's backward needs only its
             // input, so training is unchanged; one [N,C_i,h,w] buffer fewer per layer.
-            let mut y = conv.forward(&x);
+            let mut y = if i == 0 && Self::takes_im2col(&x) {
+                channels_last(&conv.forward(&x.contiguous()))
+            } else {
+                conv.forward(&x)
+            };
             let _ = y.relu_();
             x = y; // [N,C_i,h,w]
             if Self::pools_after(i, self.max_pools) {
