@@ -133,6 +133,29 @@ fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
     }
 }
 
+/// The actor encodes one frame at a time and the learner a batch; libtorch runs the two on different
+/// conv kernels (a lone small input's first layer on the contiguous layout, the rest channels-last),
+/// which must give the same latents. Frames of the cpu profile (64×64) and the smoke profile's (32×32),
+/// single frames and early-fusion windows.
+#[test]
+fn an_encoder_gives_a_frame_the_same_latent_alone_as_in_a_batch() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(1);
+    let channels = [8, 8, 8, 8, 16, 16, 16, 16, 32, 32, 32, 32];
+    for (side, frames_in) in [(64, 1), (64, 3), (32, 1), (32, 3)] {
+        let vs = tch::nn::VarStore::new(Device::Cpu);
+        let options = EncoderOptions { frames_in, ..Default::default() };
+        let encoder = crate::Encoder::new(vs.root(), &channels, 16, side, side, options);
+        let batch = Tensor::randint(256, [3, frames_in, side, side, 3], (Kind::Uint8, Device::Cpu));
+        let (top, latent) = tch::no_grad(|| encoder.forward(&batch));
+        for i in 0..3 {
+            let (top_alone, latent_alone) = tch::no_grad(|| encoder.forward(&batch.narrow(0, i, 1)));
+            let diff = max_abs_diff(&latent_alone, &latent.narrow(0, i, 1)).max(max_abs_diff(&top_alone, &top.narrow(0, i, 1)));
+            assert!(diff < 1e-5, "{side}×{side}, {frames_in} frames in, row {i}: alone and in a batch differ by {diff}");
+        }
+    }
+}
+
 /// Early fusion compares frames: the ID logits change when the window's frames are reordered,
 /// and a single frame enters as a still window (the same as passing it three times).
 #[test]
