@@ -35,9 +35,11 @@ class Encoder(nn.Module):
         if frames_u8.dim() == 4:
             frames_u8 = frames_u8.unsqueeze(1).expand(-1, self.frames_in, -1, -1, -1)
         N, k, H, W, _ = frames_u8.shape
-        x = frames_u8.permute(0, 1, 4, 2, 3).reshape(N, 3 * k, H, W).float().contiguous() / 255.0
         if self.channels_last:
-            x = x.contiguous(memory_format=torch.channels_last)
+            # [N,H,W,3k] in memory, viewed as NCHW: one copy, as ours makes.
+            x = (frames_u8.permute(0, 2, 3, 1, 4).reshape(N, H, W, 3 * k).float() / 255.0).permute(0, 3, 1, 2)
+        else:
+            x = frames_u8.permute(0, 1, 4, 2, 3).reshape(N, 3 * k, H, W).float().contiguous() / 255.0
         for i in range(self.n):
             x = F.relu(getattr(self, f"conv{i}")(x))
             if self.pools[i]:

@@ -171,9 +171,12 @@ fn main() -> anyhow::Result<()> {
         put("learner_update_ms", ours);
         println!("learner update, batch {} (ours, tch):                      {ours:8.1} ms", config.training.batch_size);
         if !args.no_pytorch {
-            let runs = [PyTorchRun::Stock, PyTorchRun::SameMalloc, PyTorchRun::ChannelsLast];
-            match runs.map(|run| pytorch_ms(&config, args.updates, run)) {
-                [Ok(stock), Ok(tuned), Ok(channels_last)] => {
+            let runs = || -> anyhow::Result<[f64; 3]> {
+                let ms = |run| pytorch_ms(&config, args.updates, run);
+                Ok([ms(PyTorchRun::Stock)?, ms(PyTorchRun::SameMalloc)?, ms(PyTorchRun::ChannelsLast)?])
+            };
+            match runs() {
+                Ok([stock, tuned, channels_last]) => {
                     let b = config.training.batch_size;
                     println!("learner update, batch {b} (PyTorch, stock malloc):          {stock:8.1} ms");
                     println!("learner update, batch {b} (PyTorch, our malloc setting):    {tuned:8.1} ms");
@@ -188,10 +191,7 @@ fn main() -> anyhow::Result<()> {
                     put("learner_ratio_vs_pytorch_same_malloc", ours / tuned);
                     put("learner_ratio_vs_pytorch_channels_last", ours / channels_last);
                 }
-                [a, b, c] => {
-                    let e = [a, b, c].into_iter().find_map(Result::err).expect("one run failed");
-                    println!("PyTorch comparison unavailable: {e:#}");
-                }
+                Err(e) => println!("PyTorch comparison unavailable: {e:#}"),
             }
         }
     }
