@@ -75,6 +75,15 @@ TORCH_DIR="$(echo "$VENV"/lib/python3*/site-packages/torch)"
 [ "$(readlink "$VENV/libtorch" 2>/dev/null)" = "$TORCH_DIR" ] || ln -sfn "$TORCH_DIR" "$VENV/libtorch"
 
 # --- 3. Release build ------------------------------------------------------------------------------
+# The variables cargo sets for a running test or `cargo run` (the tests run launch.sh, and so this
+# build) must not reach it: cargo keeps the environment a build script read in its fingerprint
+# (ring's reads CARGO_MANIFEST_DIR), so a build started from a test left the user's next plain
+# build rebuilding ring, rustls, zenoh and the bridge, two minutes after every test run.
+for var in $(compgen -e); do
+  case "$var" in
+    CARGO_MANIFEST_*|CARGO_PKG_*|CARGO_CRATE_NAME|CARGO_BIN_NAME|CARGO_PRIMARY_PACKAGE|CARGO_TARGET_TMPDIR|OUT_DIR) unset "$var" ;;
+  esac
+done
 if [ "$BUILD" = 1 ]; then
   step "building the workspace (release; the first build takes about 10 minutes on 2 cores)"
   if [ "$QUIET" = 1 ]; then

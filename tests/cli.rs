@@ -65,6 +65,19 @@ fn launch_refuses_bad_flags_with_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(named), "{args:?} should name {named}: {stderr}");
     }
+    // Every refusal above came after launch.sh's set-up build, run from this test's environment,
+    // which holds the variables cargo sets for a test. The user's next build, from a shell without
+    // them, must find nothing to do (it used to rebuild ring, rustls and zenoh: two minutes).
+    let mut build = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    build.current_dir(root()).args(["build", "--release", "--workspace", "--bins"]);
+    for (name, _) in std::env::vars() {
+        if name.starts_with("CARGO_MANIFEST_") || name.starts_with("CARGO_PKG_") || name == "CARGO_CRATE_NAME" || name == "OUT_DIR" {
+            build.env_remove(name);
+        }
+    }
+    let out = build.output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && !stderr.contains("Compiling"), "the build after launch.sh's had work to do: {stderr}");
 }
 
 /// What a refusal must say: the directory and both ways on.
