@@ -3,7 +3,8 @@
 #   1. the playroom and the full actor step, stage by stage (cpu and paper profiles, one thread);
 #   2. transport: iceoryx2 against a Unix socket with bincode and one memcpy; weights to 16 actors;
 #   3. the learner update against PyTorch on the same network, inputs and thread count;
-#   4. scaling: 1, 2, 4, 8, 16 actors with the learner (`learner launch`), and memory at 16;
+#   4. scaling: 1, 2, 4, 8, 16 actors with the learner (`learner launch`), and memory at 16; the
+#      parts of pipeline_efficiency_16 measured again just before and just after the 16-actor run;
 #   5. bridge: a slice delivered through two zenoh bridges (loopback TCP) against local iceoryx2.
 # Writes bench/report.md (a table) and bench/report.json (one flat object of numbers).
 # Benchmarks print and compare; no test asserts a time. The machine should be otherwise idle.
@@ -82,12 +83,24 @@ memory_of() {
   echo "$n $rss $pss"
 }
 
+# The parts of pipeline_efficiency_16 (one learner update, one actor step, cpu profile), measured
+# just before and just after the 16-actor run: this host's speed drifts by ±20% from one minute to
+# the next (notes/issues.md, session 15), and the actor and models sections run 10 minutes earlier.
+pipeline_parts() {
+  "$BIN/actor" bench --config configs/cpu.toml --steps 50 --actor-steps "$ACTOR_STEPS" \
+    --json "$OUT/raw/pipeline_actor_$1.json" > /dev/null
+  "$BIN/examples/bench_models" --config configs/cpu.toml --no-pytorch --updates "$UPDATES" \
+    --json "$OUT/raw/pipeline_models_$1.json" > /dev/null
+}
+
 if want scaling; then
+  rm -f "$OUT/raw"/pipeline_*.json
   for n in 1 2 4 8 16; do
     dir="$OUT/runs/actors-$n"
     rm -rf "$dir"; mkdir -p "$dir"
     prefix="bench-scale-$n-$$"
     shm_before=$(du -sk /dev/shm | awk '{print $1}')
+    if [ "$n" = 16 ]; then echo "==> pipeline parts before the 16-actor run"; pipeline_parts before; fi
     echo "==> scaling: $n actor(s) and the learner for $SCALE_S s"
     timeout -s INT "${SCALE_S}s" "$BIN/learner" launch --config configs/cpu.toml --run-dir "$dir" \
       --set "training.actors=$n" --set "transport.service_prefix=\"$prefix\"" \
@@ -106,6 +119,7 @@ if want scaling; then
 EOF
     fi
     wait "$launcher" || true
+    if [ "$n" = 16 ]; then echo "==> pipeline parts after the 16-actor run"; pipeline_parts after; fi
   done
   stamp scaling
 fi

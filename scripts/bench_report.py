@@ -76,7 +76,9 @@ def main():
     args = ap.parse_args()
     out = {}
     for path in sorted(glob.glob(os.path.join(args.dir, "raw", "*.json"))):
-        if os.path.basename(path) == "memory.json":
+        # memory.json is read below; pipeline_*.json are the bracketing parts, kept apart so their
+        # keys do not overwrite the actor and models sections' figures.
+        if os.path.basename(path) == "memory.json" or os.path.basename(path).startswith("pipeline_"):
             continue
         out.update({k: v for k, v in load_json(path).items() if isinstance(v, (int, float))})
 
@@ -101,22 +103,42 @@ def main():
         for n, fig in scaling.items():
             out[f"scaling_efficiency_{n}"] = fig["env_steps_per_s"] / (base * min(n, cores))
     # Pipeline efficiency: updates/s of `learner launch` with 16 actors on the cpu profile against
-    # what the cores could do with the parts measured in this same run: each update costs one
-    # learner update plus actors x gather_per_batch actor steps (at the profile's own T), so the
-    # ideal is cores / (update s + steps per update x step s).
-    # Only from parts of one bench.sh invocation: `--only models` after a whole run would otherwise
-    # mix a new update time with an old updates/s.
+    # what the cores could do with the parts: each update costs one learner update plus actors x
+    # gather_per_batch actor steps (at the profile's own T), so the ideal is
+    # cores / (update s + steps per update x step s). The parts are the mean of those measured just
+    # before and just after the 16-actor run (bench.sh's pipeline_parts), since this host's speed
+    # drifts between minutes; the ideal from the actor and models sections, measured earlier in the
+    # same invocation, is shown beside it. Only from files of one bench.sh invocation.
+    import tomllib
+    with open("configs/cpu.toml", "rb") as f:
+        gather = tomllib.load(f).get("training", {}).get("gather_per_batch", 3)
+    steps = 16 * gather
+    ideal_of = lambda update_ms, step_ms: cores / (update_ms / 1e3 + steps * step_ms / 1e3)
+    rate16 = out.get("scaling_updates_per_s_16")
+    bracket = {}
+    for when in ["before", "after"]:
+        try:
+            a = load_json(os.path.join(args.dir, "raw", f"pipeline_actor_{when}.json"))
+            m = load_json(os.path.join(args.dir, "raw", f"pipeline_models_{when}.json"))
+            bracket[when] = (m["learner_update_ms_cpu"], 1e3 / a["actor_steps_per_s_cpu"])
+        except (OSError, KeyError):
+            pass
+    if rate16 and len(bracket) == 2 and run_id(args.dir, "scaling") is not None:
+        update_ms = sum(b[0] for b in bracket.values()) / 2
+        step_ms = sum(b[1] for b in bracket.values()) / 2
+        out["pipeline_steps_per_update_16"] = steps
+        out["pipeline_update_ms_16"] = update_ms
+        out["pipeline_step_ms_16"] = step_ms
+        for when, (u, st) in bracket.items():
+            out[f"pipeline_update_ms_{when}_16"] = u
+            out[f"pipeline_step_ms_{when}_16"] = st
+        out["pipeline_ideal_updates_per_s_16"] = ideal_of(update_ms, step_ms)
+        out["pipeline_efficiency_16"] = rate16 / out["pipeline_ideal_updates_per_s_16"]
     runs = {part: run_id(args.dir, part) for part in ["actor_cpu", "models", "scaling"]}
     one_run = None not in runs.values() and len(set(runs.values())) == 1
-    update_ms, step_rate, rate16 = (out.get(k) for k in ["learner_update_ms_cpu", "actor_steps_per_s_cpu", "scaling_updates_per_s_16"])
-    if update_ms and step_rate and rate16 and one_run:
-        import tomllib
-        with open("configs/cpu.toml", "rb") as f:
-            gather = tomllib.load(f).get("training", {}).get("gather_per_batch", 3)
-        ideal = cores / (update_ms / 1e3 + 16 * gather / step_rate)
-        out["pipeline_steps_per_update_16"] = 16 * gather
-        out["pipeline_ideal_updates_per_s_16"] = ideal
-        out["pipeline_efficiency_16"] = rate16 / ideal
+    update_early, rate_early = out.get("learner_update_ms_cpu"), out.get("actor_steps_per_s_cpu")
+    if rate16 and update_early and rate_early and one_run:
+        out["pipeline_efficiency_16_section_parts"] = rate16 / ideal_of(update_early, 1e3 / rate_early)
     mem_path = os.path.join(args.dir, "raw", "memory.json")
     if os.path.exists(mem_path):
         m = load_json(mem_path)
@@ -182,17 +204,22 @@ def main():
     for n, fig in sorted(scaling.items()):
         lines.append(f"| {n} | {fig['env_steps_per_s']:.0f} | {fig['updates_per_s']:.2f} | {fmt(out.get(f'scaling_efficiency_{n}'))} | {fig['idle_share']:.3f} | {fig['policy_lag_p99']:.0f} |")
     lines += ["", "Ideal = the full actor step's single-core rate (above) × min(actors, cores); the learner shares the cores.", ""]
+    lines += ["## Pipeline (16 actors, cpu profile, its own T)", ""]
     if out.get("pipeline_efficiency_16") is not None:
-        step_ms = 1e3 / out["actor_steps_per_s_cpu"]
-        lines += ["## Pipeline (16 actors, cpu profile, its own T)", "",
-                  f"- learner update: {fmt(out['learner_update_ms_cpu'])} ms; actor step: {fmt(step_ms)} ms; "
+        b = {w: (fmt(out[f"pipeline_update_ms_{w}_16"]), fmt(out[f"pipeline_step_ms_{w}_16"])) for w in ["before", "after"]}
+        lines += [f"- parts, measured just before and just after the 16-actor run (mean): learner update "
+                  f"{fmt(out['pipeline_update_ms_16'])} ms ({b['before'][0]} before, {b['after'][0]} after); actor step "
+                  f"{fmt(out['pipeline_step_ms_16'])} ms ({b['before'][1]}, {b['after'][1]}); "
                   f"{out['pipeline_steps_per_update_16']} env steps per update (16 actors × gather_per_batch)",
                   f"- ideal: {cores} cores / (update + steps × step) = {fmt(out['pipeline_ideal_updates_per_s_16'])} updates/s; "
-                  f"measured: {fmt(out['scaling_updates_per_s_16'])} updates/s; efficiency {fmt(out['pipeline_efficiency_16'])}", ""]
-    elif not one_run:
-        lines += ["## Pipeline (16 actors, cpu profile, its own T)", "",
-                  "- not computed: it needs the actor, models and scaling sections of one `scripts/bench.sh` run, and this "
-                  f"directory has ({', '.join(k + ' from ' + (v or 'no run') for k, v in runs.items())}); run it without `--only`.", ""]
+                  f"measured: {fmt(out['scaling_updates_per_s_16'])} updates/s; efficiency {fmt(out['pipeline_efficiency_16'])}"]
+        if out.get("pipeline_efficiency_16_section_parts") is not None:
+            lines.append(f"- with the parts of the actor and models sections above, measured earlier in this run: "
+                         f"{fmt(out['pipeline_efficiency_16_section_parts'])} (the host's speed drifts between minutes)")
+        lines.append("")
+    else:
+        lines += ["- not computed: it needs the scaling section of one `scripts/bench.sh` run, with the parts it measures "
+                  "before and after its 16-actor run (bench/raw/pipeline_*.json).", ""]
     lines += ["## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
         lines.append(f"- `{k}`: {fmt(out.get(k))} MB")
