@@ -20,12 +20,7 @@ impl Clock {
     fn now(self, base: Instant) -> f64 {
         match self {
             Clock::Wall => base.elapsed().as_secs_f64(),
-            Clock::ThreadCpu => {
-                let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-                // SAFETY: a valid out-pointer; this clock exists on every Linux since 2.6.12.
-                unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-                ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64
-            }
+            Clock::ThreadCpu => protocol::sched::thread_cpu_seconds(),
         }
     }
 }

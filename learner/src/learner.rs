@@ -30,6 +30,7 @@ use crate::evaluation::calibrate::LossLog;
 use crate::checkpoint::{self, Counters};
 use crate::metrics::Metrics;
 use crate::run_dir::{self, MetricsRow as Row};
+use crate::stages::{Stage, Timer};
 use crate::evaluation::validation::{self, Validator};
 
 /// Models, optimiser and counters: what a checkpoint holds.
@@ -75,6 +76,8 @@ pub struct Learner {
     loss_log: Option<LossLog>,
     /// The ID validation sets, when `evaluation.dataset_dir` holds them.
     validator: Option<Validator>,
+    /// CPU per update by stage, logged now and then.
+    timer: Timer,
 }
 
 /// With `--resume`: the newest checkpoint in `dir` that loads into `trainer` (weights, Adam state,
@@ -170,6 +173,7 @@ impl Learner {
             dropped_before,
             loss_log,
             validator,
+            timer: Timer::default(),
         };
         learner.batcher.totals = totals;
         Ok(learner)
@@ -200,8 +204,10 @@ impl Learner {
             if last_check.is_none_or(|t| t.elapsed() >= interval) {
                 self.check_dead_nodes();
                 last_check = Some(Instant::now());
+                self.timer.lap(Stage::Bookkeeping);
             }
             self.receive()?;
+            self.timer.lap(Stage::Receive);
             if let Some(stop) = self.train_available()? {
                 break stop;
             }
@@ -217,6 +223,7 @@ impl Learner {
                 })
                 .context("waiting for actors")?;
             self.idle += waited.elapsed();
+            self.timer.lap(Stage::Wait);
             // Interrupt is any caught signal (a SIGCONT, say): the check above decides.
             if matches!(result, WaitSetRunResult::TerminationRequest) {
                 break Stop::Signal;
@@ -280,11 +287,15 @@ impl Learner {
         let device = self.state.trainer.models.device();
         while let Some(slices) = self.batcher.take(self.config.training.batch_size) {
             let batch = to_batch(&slices, &self.layout, image, device);
-            let losses = match self.state.trainer.train_step(&batch) {
+            self.timer.lap(Stage::Batch);
+            let trained = self.state.trainer.train_step(&batch);
+            self.timer.lap(Stage::Train);
+            let losses = match trained {
                 Ok(losses) => losses,
                 Err(skipped) => {
                     self.skipped(skipped);
                     self.publish_progress()?;
+                    self.timer.lap(Stage::Bookkeeping);
                     continue;
                 }
             };
@@ -295,20 +306,27 @@ impl Learner {
             if version.is_multiple_of(self.config.training.broadcast_every) {
                 self.broadcast()?;
             }
+            self.timer.lap(Stage::Broadcast);
             self.publish_progress()?;
             self.log(&losses)?;
+            self.timer.lap(Stage::Bookkeeping);
             if let Some(validator) = self.validator.as_ref().filter(|_| version.is_multiple_of(self.config.evaluation.validate_every)) {
                 validator.run(&self.state.trainer.models, version, Some(&mut self.metrics))?;
             }
+            self.timer.lap(Stage::Validation);
             let seconds = self.config.training.checkpoint_seconds;
             let due_by_time = seconds > 0 && self.last_checkpoint.elapsed() >= Duration::from_secs(seconds);
             if version.is_multiple_of(self.config.training.checkpoint_every) || due_by_time {
                 self.checkpoint()?;
             }
+            self.timer.lap(Stage::Checkpoint);
+            self.timer.updated();
+            self.timer.log_if_due(version);
             if self.config.training.max_updates.is_some_and(|m| version >= m) {
                 return Ok(Some(Stop::MaxUpdates));
             }
             self.receive()?;
+            self.timer.lap(Stage::Receive);
         }
         Ok(None)
     }

@@ -9,6 +9,7 @@ pub mod launch;
 pub mod learner;
 pub mod metrics;
 pub mod run_dir;
+pub mod stages;
 pub mod tfevents;
 pub mod watch;
 

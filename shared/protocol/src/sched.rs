@@ -70,6 +70,16 @@ fn get_attr() -> io::Result<SchedAttr> {
     Ok(attr)
 }
 
+/// CPU seconds the scheduler has given the calling thread (`CLOCK_THREAD_CPUTIME_ID`). Among 16
+/// actors and a learner on two cores the wall clock mostly measures who else ran; the stage timers
+/// of the actor's step and the learner's update read this one.
+pub fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: a valid out-pointer; this clock exists on every Linux since 2.6.12.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64
+}
+
 /// The calling thread's time slice in milliseconds as the kernel holds it (sched_getattr), for tests.
 pub fn slice_ms() -> io::Result<f64> {
     Ok(get_attr()?.sched_runtime as f64 / 1e6)
