@@ -300,8 +300,14 @@ pub struct TrainingConfig {
     pub device: String,
     /// libtorch intra-op threads for the learner.
     pub threads: usize,
-    /// Time slice the learner's training thread asks the scheduler for, in ms (0: the kernel's
-    /// default; see `policy.slice_ms`).
+    /// Time slice the learner's training thread asks the scheduler for, in ms (ours: 20; 0 keeps
+    /// the kernel's default, 1.5 ms on 2 cores; see `policy.slice_ms`). With the default the
+    /// learner, sharing its core with nice-10 actors, was cut 140-180 times a second, each time
+    /// resuming a 100-ms update on caches an actor had refilled. Measured with
+    /// `scripts/bench_pipeline.py` (parts timed inside the run, so the host's drift cancels), 16
+    /// actors, cpu profile, alternated: pipeline efficiency 0.886, 0.887, 0.849 -> 0.983, 0.990,
+    /// 0.928, 0.951 (1.09-1.12x); 100 ms gave 0.995 once (notes/issues.md, session 16). Launches
+    /// timed minutes apart (sessions 5 and 15) could not tell this from the host's drift.
     pub slice_ms: u32,
 }
 
@@ -322,7 +328,7 @@ impl Default for TrainingConfig {
             seed: 0,
             device: "cpu".into(),
             threads: 1,
-            slice_ms: 0,
+            slice_ms: 20,
         }
     }
 }
