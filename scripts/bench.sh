@@ -5,11 +5,13 @@
 #   3. the learner update against PyTorch on the same network, inputs and thread count;
 #   4. scaling: 1, 2, 4, 8, 16 actors with the learner (`learner launch`), and memory at 16; the
 #      parts of pipeline_efficiency_16 measured again just before and just after the 16-actor run;
-#   5. bridge: a slice delivered through two zenoh bridges (loopback TCP) against local iceoryx2.
+#   5. pipeline: pipeline_efficiency_16 with its parts timed inside a 16-actor run, which is paused
+#      between its windows (scripts/bench_pipeline.py);
+#   6. bridge: a slice delivered through two zenoh bridges (loopback TCP) against local iceoryx2.
 # Writes bench/report.md (a table) and bench/report.json (one flat object of numbers).
 # Benchmarks print and compare; no test asserts a time. The machine should be otherwise idle.
 #
-# Usage: scripts/bench.sh [--quick] [--scale-seconds S] [--only actor,transport,models,scaling,bridge]
+# Usage: scripts/bench.sh [--quick] [--scale-seconds S] [--only actor,transport,models,scaling,pipeline,bridge]
 #   --quick            fewer repetitions and 30 s scaling runs (a smoke run of the script itself)
 #   --scale-seconds S  length of each scaling run (default 75; the first 25 s are warm-up)
 set -euo pipefail
@@ -18,13 +20,13 @@ cd "$ROOT"
 
 SCALE_S=75
 QUICK=0
-ONLY="actor,transport,models,scaling,bridge"
+ONLY="actor,transport,models,scaling,pipeline,bridge"
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) QUICK=1; SCALE_S=30; shift ;;
     --scale-seconds) SCALE_S="$2"; shift 2 ;;
     --only) ONLY="$2"; shift 2 ;;
-    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "bench.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -122,6 +124,15 @@ EOF
     if [ "$n" = 16 ]; then echo "==> pipeline parts after the 16-actor run"; pipeline_parts after; fi
   done
   stamp scaling
+fi
+
+if want pipeline; then
+  echo "==> pipeline: 16 actors, the parts timed inside the run between its windows"
+  PIPELINE_ARGS=(--cycles 5)
+  if [ "$QUICK" = 1 ]; then PIPELINE_ARGS=(--cycles 2 --window 8 --warm-up 10); fi
+  python3 scripts/bench_pipeline.py --bin "$BIN" --config configs/cpu.toml --actor-steps "$ACTOR_STEPS" \
+    --updates "$UPDATES" "${PIPELINE_ARGS[@]}" --out "$OUT/raw/pipeline_interleaved.json"
+  stamp pipeline
 fi
 
 echo "==> report"

@@ -14,7 +14,7 @@ TARGETS = [
     ("learner_ratio_vs_pytorch_paper", "learner update, ours / PyTorch (paper)", "<=", 1.0, "ratio"),
     ("learner_idle_share_16", "learner idle for want of data, 16 actors", "<=", 0.10, "share"),
     ("policy_lag_p99_16", "policy lag p99, 16 actors", "<=", 2, "versions"),
-    ("pipeline_efficiency_16", "updates/s, 16 actors / what the cores could do with this run's parts", ">=", 0.9, "ratio"),
+    ("pipeline_efficiency_16", "updates/s, 16 actors / what the cores could do with the parts timed inside the run", ">=", 0.9, "ratio"),
 ]
 
 
@@ -76,7 +76,7 @@ def main():
     args = ap.parse_args()
     out = {}
     for path in sorted(glob.glob(os.path.join(args.dir, "raw", "*.json"))):
-        # memory.json is read below; pipeline_*.json are the bracketing parts, kept apart so their
+        # memory.json is read below; pipeline_*.json are the pipeline's own parts, kept apart so their
         # keys do not overwrite the actor and models sections' figures.
         if os.path.basename(path) == "memory.json" or os.path.basename(path).startswith("pipeline_"):
             continue
@@ -133,7 +133,14 @@ def main():
             out[f"pipeline_update_ms_{when}_16"] = u
             out[f"pipeline_step_ms_{when}_16"] = st
         out["pipeline_ideal_updates_per_s_16"] = ideal_of(update_ms, step_ms)
-        out["pipeline_efficiency_16"] = rate16 / out["pipeline_ideal_updates_per_s_16"]
+        out["pipeline_efficiency_16_bracketed"] = rate16 / out["pipeline_ideal_updates_per_s_16"]
+    # The figure of record: scripts/bench_pipeline.py times the parts inside one 16-actor run,
+    # paused between 15-s windows, so each window and its parts see the host at the same speed;
+    # the median over the windows. The bracketed and early-section figures stay beside it.
+    interleaved_path = os.path.join(args.dir, "raw", "pipeline_interleaved.json")
+    if os.path.exists(interleaved_path) and run_id(args.dir, "pipeline") is not None:
+        out.update(load_json(interleaved_path))
+        out["pipeline_efficiency_16"] = out["pipeline_efficiency_16_interleaved"]
     runs = {part: run_id(args.dir, part) for part in ["actor_cpu", "models", "scaling"]}
     one_run = None not in runs.values() and len(set(runs.values())) == 1
     update_early, rate_early = out.get("learner_update_ms_cpu"), out.get("actor_steps_per_s_cpu")
@@ -205,21 +212,30 @@ def main():
         lines.append(f"| {n} | {fig['env_steps_per_s']:.0f} | {fig['updates_per_s']:.2f} | {fmt(out.get(f'scaling_efficiency_{n}'))} | {fig['idle_share']:.3f} | {fig['policy_lag_p99']:.0f} |")
     lines += ["", "Ideal = the full actor step's single-core rate (above) × min(actors, cores); the learner shares the cores.", ""]
     lines += ["## Pipeline (16 actors, cpu profile, its own T)", ""]
-    if out.get("pipeline_efficiency_16") is not None:
+    if out.get("pipeline_efficiency_16_interleaved") is not None:
+        g = lambda k: fmt(out.get(f"pipeline_interleaved_{k}"))
+        lines += [f"- **parts timed inside the run** (`scripts/bench_pipeline.py`: {g('cycles')} windows of {g('window_s')} s, "
+                  f"the run paused between them while one update and one actor step are timed alone): efficiency "
+                  f"{fmt(out['pipeline_efficiency_16_interleaved'])} (median; {fmt(out['pipeline_efficiency_16_interleaved_min'])}–"
+                  f"{fmt(out['pipeline_efficiency_16_interleaved_max'])}); {g('updates_per_s')} updates/s against an ideal of "
+                  f"{g('ideal_updates_per_s')} (update {g('update_ms')} ms, actor step {g('step_ms')} ms)",
+                  f"- in the run, against the parts alone: learner CPU per update {g('update_in_run_ratio')}×, actor CPU per env step "
+                  f"{g('step_in_run_ratio')}× (every thread of each process); {g('busy_cores')} cores busy"]
+    if out.get("pipeline_efficiency_16_bracketed") is not None:
         b = {w: (fmt(out[f"pipeline_update_ms_{w}_16"]), fmt(out[f"pipeline_step_ms_{w}_16"])) for w in ["before", "after"]}
-        lines += [f"- parts, measured just before and just after the 16-actor run (mean): learner update "
+        lines += [f"- bracketed, the parts measured just before and just after the scaling section's 16-actor run (mean): learner update "
                   f"{fmt(out['pipeline_update_ms_16'])} ms ({b['before'][0]} before, {b['after'][0]} after); actor step "
                   f"{fmt(out['pipeline_step_ms_16'])} ms ({b['before'][1]}, {b['after'][1]}); "
                   f"{out['pipeline_steps_per_update_16']} env steps per update (16 actors × gather_per_batch)",
                   f"- ideal: {cores} cores / (update + steps × step) = {fmt(out['pipeline_ideal_updates_per_s_16'])} updates/s; "
-                  f"measured: {fmt(out['scaling_updates_per_s_16'])} updates/s; efficiency {fmt(out['pipeline_efficiency_16'])}"]
+                  f"measured: {fmt(out['scaling_updates_per_s_16'])} updates/s; efficiency {fmt(out['pipeline_efficiency_16_bracketed'])}"]
         if out.get("pipeline_efficiency_16_section_parts") is not None:
             lines.append(f"- with the parts of the actor and models sections above, measured earlier in this run: "
                          f"{fmt(out['pipeline_efficiency_16_section_parts'])} (the host's speed drifts between minutes)")
         lines.append("")
     else:
-        lines += ["- not computed: it needs the scaling section of one `scripts/bench.sh` run, with the parts it measures "
-                  "before and after its 16-actor run (bench/raw/pipeline_*.json).", ""]
+        lines += ["- bracketed figure not computed: it needs the scaling section of one `scripts/bench.sh` run, with the "
+                  "parts it measures before and after its 16-actor run (bench/raw/pipeline_*.json).", ""]
     lines += ["## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
         lines.append(f"- `{k}`: {fmt(out.get(k))} MB")
