@@ -234,8 +234,9 @@ pub fn to_batch(slices: &[HistorySlice], layout: &SliceLayout, image: (i64, i64)
     let b = slices.len() as i64;
     let (h, w) = image;
     let a = layout.action_dim as i64;
-    let frames: Vec<u8> = slices.iter().flat_map(|s| s.frames.iter().copied()).collect();
-    let cat = |f: fn(&HistorySlice) -> &Vec<f32>| -> Vec<f32> { slices.iter().flat_map(|s| f(s).iter().copied()).collect() };
+    // concat copies slice by slice (a memcpy each); a flat_map over 1.2 MB of bytes cost 2 ms an update.
+    let frames: Vec<u8> = slices.iter().map(|s| s.frames.as_slice()).collect::<Vec<_>>().concat();
+    let cat = |f: fn(&HistorySlice) -> &Vec<f32>| -> Vec<f32> { slices.iter().map(|s| f(s).as_slice()).collect::<Vec<_>>().concat() };
     Batch {
         frames: Tensor::from_slice(&frames).view([b, SLICE_FRAMES as i64, h, w, 3]).to_device(device),
         actions: Tensor::from_slice(&cat(|s| &s.actions)).view([b, SLICE_ACTIONS as i64, a]).to_device(device),

@@ -204,7 +204,7 @@ impl Learner {
             if last_check.is_none_or(|t| t.elapsed() >= interval) {
                 self.check_dead_nodes();
                 last_check = Some(Instant::now());
-                self.timer.lap(Stage::Bookkeeping);
+                self.timer.lap(Stage::Liveness);
             }
             self.receive()?;
             self.timer.lap(Stage::Receive);
@@ -248,8 +248,10 @@ impl Learner {
         if cleaned > 0 {
             tracing::info!(cleaned, "removed the resources of dead processes");
         }
-        self.actors_alive = self.transport.alive_nodes("actor-").len();
-        self.batcher.set_live_actors(self.transport.live_actors());
+        // One listing of the nodes for both (each costs ~2 ms of CPU with 16 actors; see stages.rs).
+        let alive = self.transport.alive_nodes("actor-");
+        self.actors_alive = alive.len();
+        self.batcher.set_live_actors(alive.iter().filter_map(|name| protocol::transport::parse_actor_node_name(name)));
     }
 
     /// Move every received slice into the batcher (or refuse it).
@@ -295,7 +297,7 @@ impl Learner {
                 Err(skipped) => {
                     self.skipped(skipped);
                     self.publish_progress()?;
-                    self.timer.lap(Stage::Bookkeeping);
+                    self.timer.lap(Stage::Credits);
                     continue;
                 }
             };
@@ -308,6 +310,7 @@ impl Learner {
             }
             self.timer.lap(Stage::Broadcast);
             self.publish_progress()?;
+            self.timer.lap(Stage::Credits);
             self.log(&losses)?;
             self.timer.lap(Stage::Bookkeeping);
             if let Some(validator) = self.validator.as_ref().filter(|_| version.is_multiple_of(self.config.evaluation.validate_every)) {

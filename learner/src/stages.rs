@@ -18,17 +18,21 @@ pub enum Stage {
     Train,
     /// The finiteness check, serialising the weights, publishing them.
     Broadcast,
-    /// Credits, the metrics row, status.json.
+    /// Publishing credits (progress) and notifying the actors.
+    Credits,
+    /// The metrics row (CSV, TensorBoard), status.json.
     Bookkeeping,
+    /// Which actors are alive, cleaning up after dead ones (every `transport.dead_node_check_ms`).
+    Liveness,
     Validation,
     Checkpoint,
     /// The WaitSet's own work while the learner waits for data (the wait itself costs no CPU).
     Wait,
 }
 
-const STAGES: [Stage; 8] = [
-    Stage::Receive, Stage::Batch, Stage::Train, Stage::Broadcast, Stage::Bookkeeping, Stage::Validation,
-    Stage::Checkpoint, Stage::Wait,
+const STAGES: [Stage; 10] = [
+    Stage::Receive, Stage::Batch, Stage::Train, Stage::Broadcast, Stage::Credits, Stage::Bookkeeping,
+    Stage::Liveness, Stage::Validation, Stage::Checkpoint, Stage::Wait,
 ];
 
 impl Stage {
@@ -38,7 +42,9 @@ impl Stage {
             Stage::Batch => "batch",
             Stage::Train => "train",
             Stage::Broadcast => "broadcast",
+            Stage::Credits => "credits",
             Stage::Bookkeeping => "bookkeeping",
+            Stage::Liveness => "liveness",
             Stage::Validation => "validation",
             Stage::Checkpoint => "checkpoint",
             Stage::Wait => "wait",

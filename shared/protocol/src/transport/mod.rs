@@ -170,7 +170,8 @@ pub fn registered_nodes() -> usize {
 }
 
 /// The node name of actor `id`'s process with `incarnation`: the learner reads both back
-/// ([`Transport::live_actors`]) to tell whether an actor id's previous incarnation is still alive.
+/// ([`parse_actor_node_name`] over [`Transport::alive_nodes`]) to tell whether an actor id's
+/// previous incarnation is still alive.
 pub fn actor_node_name(id: u32, incarnation: u64) -> String {
     format!("actor-{id}.{incarnation:016x}")
 }
@@ -442,12 +443,6 @@ impl Transport {
             CallbackProgression::Continue
         });
         names
-    }
-
-    /// (actor id, incarnation) of this run's live actor processes on this machine, from their node
-    /// names (see [`actor_node_name`]). Remote actors (behind a bridge) have no node here.
-    pub fn live_actors(&self) -> Vec<(u32, u64)> {
-        self.alive_nodes("actor-").iter().filter_map(|n| parse_actor_node_name(n)).collect()
     }
 
     /// Write one slice straight into a loaned shared-memory sample and send it: the actor's path,
