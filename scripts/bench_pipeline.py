@@ -134,9 +134,9 @@ def main():
             signal_all(paused, signal.SIGCONT)
             time.sleep(2.0)  # status.json is rewritten every 0.5 s: its row is now from this window
             pids = run_pids(run_dir, launcher.pid)
-            (u0, w0, e0), cpu0, busy0 = status(run_dir), cpu_seconds(pids), busy_seconds()
+            (u0, w0, e0), cpu0, busy0, t0 = status(run_dir), cpu_seconds(pids), busy_seconds(), time.monotonic()
             time.sleep(args.window)
-            (u1, w1, e1), cpu1, busy1 = status(run_dir), cpu_seconds(pids), busy_seconds()
+            (u1, w1, e1), cpu1, busy1, t1 = status(run_dir), cpu_seconds(pids), busy_seconds(), time.monotonic()
             paused = run_pids(run_dir, launcher.pid)
             signal_all(paused, signal.SIGSTOP)
             after = parts(args, scratch)
@@ -151,7 +151,7 @@ def main():
             cycles.append({"updates_per_s": rate, "ideal_updates_per_s": ideal, "efficiency": rate / ideal,
                            "update_ms": update_ms, "step_ms": step_ms,
                            "learner_ms_in_run": learner_ms, "step_ms_in_run": actor_ms,
-                           "busy_cores": (busy1 - busy0) / (w1 - w0)})
+                           "busy_cores": (busy1 - busy0) / (t1 - t0)})
             print(f"cycle {i + 1}: {rate:.2f} updates/s, ideal {ideal:.2f} (update {update_ms:.1f} ms, "
                   f"step {step_ms:.2f} ms): {rate / ideal:.3f}; in the run: update {learner_ms:.1f} ms "
                   f"({learner_ms / update_ms:.2f}x), step {actor_ms:.2f} ms ({actor_ms / step_ms:.2f}x), "
