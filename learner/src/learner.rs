@@ -248,7 +248,8 @@ impl Learner {
         if cleaned > 0 {
             tracing::info!(cleaned, "removed the resources of dead processes");
         }
-        // One listing of the nodes for both (each costs ~2 ms of CPU with 16 actors; see stages.rs).
+        // One listing of the nodes for both: each costs about 2.5 ms of CPU with 16 actors (the
+        // "liveness" stage of the learner's stage log).
         let alive = self.transport.alive_nodes("actor-");
         self.actors_alive = alive.len();
         self.batcher.set_live_actors(alive.iter().filter_map(|name| protocol::transport::parse_actor_node_name(name)));
