@@ -106,7 +106,8 @@ impl Batcher {
         }
     }
 
-    /// The actor processes now alive on this machine (`Transport::live_actors`).
+    /// The actor processes now alive on this machine, as (id, incarnation) from their node names
+    /// (`protocol::transport::parse_actor_node_name` over `Transport::alive_nodes`).
     pub fn set_live_actors(&mut self, live: impl IntoIterator<Item = (u32, u64)>) {
         self.live = live.into_iter().collect();
         for (id, slot) in self.slots.iter_mut().enumerate() {
