@@ -77,7 +77,7 @@ impl Playroom {
         }
         let meshes: Vec<ShapeMesh> = (0..N_SHAPES).map(ShapeMesh::new).collect();
         let looks = RoomLooks { room_size: cfg.room_size, wall_height: cfg.wall_height };
-        let renderer = Renderer::new(cfg.image_width, cfg.image_height, looks, &meshes, cfg.n_objects)?;
+        let renderer = Renderer::new(cfg.image_width, cfg.image_height, looks, &meshes, cfg.n_objects, cfg.render_backend)?;
         let agent = Agent { x: 0.0, z: 0.0, yaw: 0.0 };
         let pixels = (cfg.image_width * cfg.image_height) as usize;
         let mut playroom = Playroom {

@@ -233,6 +233,44 @@ fn same_seed_same_frames_different_seed_different_frames() {
     assert!(a.iter().zip(&c).filter(|(x, y)| x != y).count() > 100, "different seeds gave the same frames");
 }
 
+/// `playroom.render_backend = "gl"` is offered as a faster equivalent on a CPU only because it draws
+/// the same bytes: the cpu profile's frames, two objects, seeded scenes walked by a random policy,
+/// with objects placed in view near and far so their pixels (and the ground truth read from the
+/// object-id channel) are compared too.
+#[test]
+fn vulkan_and_gl_draw_the_same_frames() {
+    let cfg = |backend: &str| {
+        protocol::testing::profile("cpu", &["playroom.n_objects=2", &format!("playroom.render_backend=\"{backend}\"")]).playroom
+    };
+    let run = |cfg: &PlayroomConfig, seed: u64| {
+        let mut p = playroom(cfg, seed, None);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut frames = vec![(p.frame().to_vec(), *p.ground_truth())];
+        for step in 0..240 {
+            if step % 40 == 0 {
+                let distance = 0.8 + 0.4 * (step / 40) as f32;
+                p.place_object_ahead(step / 40 % 2, distance);
+                p.render();
+            }
+            p.step(&random_action(&mut rng, p.action_dim()));
+            frames.push((p.frame().to_vec(), *p.ground_truth()));
+        }
+        (p.adapter_name(), frames)
+    };
+    let (vulkan, gl) = (cfg("vulkan"), cfg("gl"));
+    for seed in [3, 4] {
+        let (vulkan_adapter, a) = run(&vulkan, seed);
+        let (gl_adapter, b) = run(&gl, seed);
+        assert!(vulkan_adapter.ends_with("(Vulkan)") && gl_adapter.ends_with("(Gl)"), "{vulkan_adapter} / {gl_adapter}");
+        assert!(a.iter().filter(|(_, t)| t.n_in_view > 0).count() > 40, "seed {seed}: too few frames with an object in view to compare");
+        for (i, ((fa, ta), (fb, tb))) in a.iter().zip(&b).enumerate() {
+            let differing = fa.iter().zip(fb).filter(|(x, y)| x != y).count();
+            assert!(differing == 0, "seed {seed}, frame {i}: {differing} bytes differ between {vulkan_adapter} and {gl_adapter}");
+            assert_eq!(ta, tb, "seed {seed}, frame {i}: the ground truth differs");
+        }
+    }
+}
+
 #[test]
 fn object_blue_is_at_the_centroid_and_nowhere_when_nothing_is_in_view() {
     let cfg = smoke();

@@ -5,6 +5,7 @@
 use std::ops::Range;
 
 use bytemuck::{Pod, Zeroable};
+use protocol::config::RenderBackend;
 use rapier3d::glamx::{Mat4, Vec3};
 use wgpu::util::DeviceExt;
 
@@ -88,9 +89,12 @@ pub struct Renderer {
 }
 
 impl Renderer {
-    /// Set up a `width`×`height` renderer drawing the room and up to `max_objects` of `meshes`.
-    pub fn new(width: u32, height: u32, looks: RoomLooks, meshes: &[ShapeMesh], max_objects: usize) -> Result<Renderer, RenderError> {
-        let (adapter, device, queue) = pollster::block_on(open_device())?;
+    /// Set up a `width`×`height` renderer drawing the room and up to `max_objects` of `meshes`
+    /// through `backend` (`WGPU_BACKEND` overrides it).
+    pub fn new(
+        width: u32, height: u32, looks: RoomLooks, meshes: &[ShapeMesh], max_objects: usize, backend: RenderBackend,
+    ) -> Result<Renderer, RenderError> {
+        let (adapter, device, queue) = pollster::block_on(open_device(backend))?;
         let info = adapter.get_info();
         tracing::info!(adapter = %info.name, backend = ?info.backend, device_type = ?info.device_type, "playroom renderer");
 
@@ -285,8 +289,14 @@ impl Renderer {
 }
 
 /// A real GPU when there is one, else a software rasterizer (lavapipe / llvmpipe).
-async fn open_device() -> Result<(wgpu::Adapter, wgpu::Device, wgpu::Queue), RenderError> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+async fn open_device(backend: RenderBackend) -> Result<(wgpu::Adapter, wgpu::Device, wgpu::Queue), RenderError> {
+    let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
+    // Only the chosen backend: an instance of all of them also opens an EGL display nobody draws on.
+    descriptor.backends = match backend {
+        RenderBackend::Vulkan => wgpu::Backends::VULKAN,
+        RenderBackend::Gl => wgpu::Backends::GL,
+    };
+    let instance = wgpu::Instance::new(descriptor.with_env());
     let mut options = wgpu::RequestAdapterOptions {
         power_preference: wgpu::PowerPreference::HighPerformance,
         force_fallback_adapter: false,

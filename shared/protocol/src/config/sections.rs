@@ -114,6 +114,13 @@ pub struct PlayroomConfig {
     /// from rolling across the whole room after a push).
     pub object_linear_damping: f32,
     pub object_angular_damping: f32,
+    /// Which wgpu backend draws the frames (ours: `vulkan`, lavapipe on a CPU). `gl` draws the same
+    /// pixels with the same Mesa rasteriser (llvmpipe) through OpenGL, on the calling thread:
+    /// Mesa 22.3's lavapipe runs every submit on a queue thread of its own, so each frame hands the
+    /// core to that thread and back, and among 16 actors on two cores the core often goes to another
+    /// actor instead (perf sched, notes/issues.md, session 18). The frames are the same bytes
+    /// (a test renders seeded scenes through both); `WGPU_BACKEND` overrides either.
+    pub render_backend: RenderBackend,
 }
 
 impl Default for PlayroomConfig {
@@ -141,6 +148,7 @@ impl Default for PlayroomConfig {
             friction: 0.5,
             object_linear_damping: 0.1,
             object_angular_damping: 1.0,
+            render_backend: RenderBackend::Vulkan,
         }
     }
 }
@@ -154,6 +162,17 @@ pub enum ConvInit {
     Xavier,
     /// He uniform for ReLU (fan-in, gain √2).
     Kaiming,
+}
+
+/// The wgpu backend of the playroom's renderer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum RenderBackend {
+    /// Vulkan: a GPU's driver, or lavapipe on a CPU.
+    #[default]
+    Vulkan,
+    /// OpenGL (ES) through EGL: a GPU's driver, or llvmpipe on a CPU.
+    Gl,
 }
 
 /// Where the ID world model brings its three frames together.

@@ -67,6 +67,12 @@ fn unknown_variant_is_refused() {
 }
 
 #[test]
+fn unknown_render_backend_is_refused_by_name() {
+    let msg = error("", &["playroom.render_backend=\"metal\""]);
+    assert!(msg.contains("render_backend") && msg.contains("metal"), "{msg}");
+}
+
+#[test]
 fn overrides_apply_in_order_and_parse_toml_values() {
     let c = load(
         &profile("cpu"),
