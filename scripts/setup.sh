@@ -35,7 +35,9 @@ STAMP="$VENV/.playroom-python-ok"
 
 # --- 1. Debian packages ---------------------------------------------------------------------------
 # fonts-dejavu-core: the TrueType font `learner plot` draws its text with (plotters ab_glyph, no fontconfig).
-DEB_PACKAGES=(mesa-vulkan-drivers libvulkan1 fonts-dejavu-core)
+# libegl-mesa0 + libgl1-mesa-dri: llvmpipe through EGL, for `playroom.render_backend = "gl"` and the
+# test that it draws what lavapipe draws (the machines' image has them; listed so a bare one gets them).
+DEB_PACKAGES=(mesa-vulkan-drivers libvulkan1 libegl-mesa0 libgl1-mesa-dri fonts-dejavu-core)
 # Only the tests need these: Chromium opens the live page, openssl makes the TLS test's certificates,
 # iproute2 builds the network-namespace test's hosts.
 if [ "$BROWSER" = 1 ]; then DEB_PACKAGES+=(chromium openssl iproute2); fi
