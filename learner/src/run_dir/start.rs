@@ -59,6 +59,8 @@ pub const MAY_CHANGE_ON_RESUME: &[&str] = &[
     "policy.nice",
     "policy.slice_ms",
     "training.slice_ms",
+    // Which wgpu backend draws the frames: the same bytes either way (a test compares them).
+    "playroom.render_backend",
     // The live page: what a run shows, not what it trains.
     "watch.enabled",
     "watch.address",
