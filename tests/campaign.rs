@@ -57,8 +57,11 @@ fn an_interrupted_campaign_resumes_every_run_into_new_scenes_until_each_has_its_
     // The resumed actors began where the run stood, in scenes of their own.
     let starts = log_events(&log(&a, "actor-0"), "first scene");
     assert_eq!(starts.len(), 2, "one start per session: {starts:?}");
-    assert_eq!(field(&starts[0], "policy_version"), 0);
-    assert!(field(&starts[1], "policy_version") > 0, "{starts:?}");
+    // An actor slow to start may first meet version 1 or 2 (the learner trains on the others'
+    // slices meanwhile), so the first session is only bounded by the stop; the second must begin
+    // at or past the checkpoint it resumed from.
+    assert!(field(&starts[0], "policy_version") < stopped_at, "{starts:?}");
+    assert!(field(&starts[1], "policy_version") >= stopped_at, "resumed from {stopped_at}: {starts:?}");
     assert_ne!(starts[0]["scene_seed"], starts[1]["scene_seed"], "a resumed actor must not replay its first scenes");
 
     let (code, status) = output(&mut campaign(&plan, &["--status"]));
