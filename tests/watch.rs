@@ -1,7 +1,8 @@
 //! The live page (`learner watch`) as a person meets it: a smoke run with the page on, opened in
 //! headless Chromium (scripts/test.sh installs it), which runs the page's scripts; the test reads
 //! the DOM the browser built. Also: the page's process dies and comes back without training
-//! noticing, a wrong token gets nothing, and a page off loopback without a token is refused.
+//! noticing, a wrong token gets nothing, a page off loopback without a token is refused, and a
+//! client that never finishes its request cannot keep the page from stopping.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -146,7 +147,7 @@ fn the_live_page_shows_every_actor_and_a_chosen_actors_maps_in_a_real_browser_an
 }
 
 #[test]
-fn a_wrong_token_gets_nothing_and_a_page_off_loopback_needs_one() {
+fn a_wrong_token_gets_nothing_a_page_off_loopback_needs_one_and_a_silent_client_cannot_hold_it_at_the_stop() {
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     // Refused before anything starts, naming the field and the way out.
@@ -170,6 +171,14 @@ fn a_wrong_token_gets_nothing_and_a_page_off_loopback_needs_one() {
     assert!(body.contains("\"actors\""), "{body}");
     let (status, page) = get(&url, "/", None);
     assert!(status == 200 && page.contains("access token") && !page.contains(run_dir.to_str().unwrap()), "the page itself holds no run data");
+
+    // A client that opened a connection and never finished its request (as a browser's
+    // preconnect does) must not keep the page from stopping: the launcher would kill it.
+    let mut silent = std::net::TcpStream::connect(url.trim_start_matches("http://").trim_end_matches('/')).unwrap();
+    write!(silent, "GET /api/state HTTP/1.1\r\n").unwrap();
     signal(launcher.id(), "INT");
     assert!(wait_exit(&mut launcher, Duration::from_secs(60)).success());
+    let page_log = log(&run_dir, "watch");
+    assert!(page_log.contains("the live page stopped"), "the page stopped by itself, not killed:\n{page_log}");
+    drop(silent);
 }

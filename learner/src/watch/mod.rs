@@ -79,7 +79,18 @@ pub fn watch(args: &WatchArgs) -> Result<()> {
     let served = runtime.block_on(serve(&config.watch, &args.run_dir, app));
     let _ = std::fs::remove_file(args.run_dir.join(crate::run_dir::WATCH_URL));
     feed_thread.join().map_err(|_| anyhow::anyhow!("the page's feed thread panicked"))?;
+    tracing::info!("the live page stopped");
     served
+}
+
+/// How long requests still being answered at a termination request may take before the page
+/// drops them and stops. The launcher kills a page that has not stopped 5 s after its SIGTERM.
+const SHUTDOWN_GRACE: std::time::Duration = std::time::Duration::from_secs(1);
+
+async fn termination() {
+    while !protocol::termination::requested() {
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
 }
 
 async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::App>) -> Result<()> {
@@ -92,10 +103,15 @@ async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::
     let url = watch.url(port);
     protocol::atomic::replace(&run_dir.join(crate::run_dir::WATCH_URL), format!("{url}\n").as_bytes()).with_context(|| format!("writing {}", crate::run_dir::WATCH_URL))?;
     tracing::info!(%url, token = app.token.is_some(), "the live page is up");
-    let stopped = async {
-        while !protocol::termination::requested() {
-            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    // axum's graceful shutdown waits for every open connection, and one that never finishes a
+    // request (a browser's speculative preconnect, a slow client) would hold the page until the
+    // launcher killed it: after the grace the rest are dropped.
+    let serving = axum::serve(listener, server::router(app)).with_graceful_shutdown(termination());
+    tokio::select! {
+        served = serving.into_future() => served.context("serving the page"),
+        () = async { termination().await; tokio::time::sleep(SHUTDOWN_GRACE).await } => {
+            tracing::info!("dropped the connections still open at the stop");
+            Ok(())
         }
-    };
-    axum::serve(listener, server::router(app)).with_graceful_shutdown(stopped).await.context("serving the page")
+    }
 }
