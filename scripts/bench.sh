@@ -7,11 +7,13 @@
 #      parts of pipeline_efficiency_16 measured again just before and just after the 16-actor run;
 #   5. pipeline: pipeline_efficiency_16 with its parts timed inside a 16-actor run, which is paused
 #      between its windows (scripts/bench_pipeline.py);
-#   6. bridge: a slice delivered through two zenoh bridges (loopback TCP) against local iceoryx2.
+#   6. bridge: a slice delivered through two zenoh bridges (loopback TCP) against local iceoryx2;
+#   7. renderer: the pipeline with lavapipe (`vulkan`, the default) and with wgpu's GL backend on
+#      the same llvmpipe rasteriser, alternated vulkan, gl, gl, vulkan against the host's drift.
 # Writes bench/report.md (a table) and bench/report.json (one flat object of numbers).
 # Benchmarks print and compare; no test asserts a time. The machine should be otherwise idle.
 #
-# Usage: scripts/bench.sh [--quick] [--scale-seconds S] [--only actor,transport,models,scaling,pipeline,bridge]
+# Usage: scripts/bench.sh [--quick] [--scale-seconds S] [--only actor,transport,models,scaling,pipeline,bridge,renderer]
 #   --quick            fewer repetitions and 30 s scaling runs (a smoke run of the script itself)
 #   --scale-seconds S  length of each scaling run (default 75; the first 25 s are warm-up)
 set -euo pipefail
@@ -20,13 +22,13 @@ cd "$ROOT"
 
 SCALE_S=75
 QUICK=0
-ONLY="actor,transport,models,scaling,pipeline,bridge"
+ONLY="actor,transport,models,scaling,pipeline,bridge,renderer"
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) QUICK=1; SCALE_S=30; shift ;;
     --scale-seconds) SCALE_S="$2"; shift 2 ;;
     --only) ONLY="$2"; shift 2 ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "bench.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -133,6 +135,25 @@ if want pipeline; then
   python3 scripts/bench_pipeline.py --bin "$BIN" --config configs/cpu.toml --actor-steps "$ACTOR_STEPS" \
     --updates "$UPDATES" "${PIPELINE_ARGS[@]}" --out "$OUT/raw/pipeline_interleaved.json"
   stamp pipeline
+fi
+
+# lavapipe draws every frame on its queue's submit thread (Mesa starts one for every queue), so
+# each env step hands the core to another thread; GL draws the same bytes on the calling thread
+# (notes/issues.md, sessions 18-19). Which the cpu profile uses is the owners' call: this is the
+# figure for it, two cycles per run, in an order that cancels a steady drift.
+if want renderer; then
+  RENDERER_ARGS=(--cycles 2)
+  if [ "$QUICK" = 1 ]; then RENDERER_ARGS=(--cycles 1 --window 8 --warm-up 10); fi
+  rm -f "$OUT/raw"/renderer_*.json
+  i=0
+  for backend in vulkan gl gl vulkan; do
+    i=$((i + 1))
+    echo "==> renderer: 16 actors drawing with $backend ($i of 4)"
+    python3 scripts/bench_pipeline.py --bin "$BIN" --config configs/cpu.toml --actor-steps "$ACTOR_STEPS" \
+      --updates "$UPDATES" "${RENDERER_ARGS[@]}" --set "playroom.render_backend=\"$backend\"" \
+      --out "$OUT/raw/renderer_${i}_${backend}.json"
+  done
+  stamp renderer
 fi
 
 echo "==> report"

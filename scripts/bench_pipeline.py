@@ -84,8 +84,10 @@ def parts(args, scratch):
     """(learner update ms, actor step ms) timed alone, each by the benches bench.sh runs."""
     actor_json, models_json = os.path.join(scratch, "actor.json"), os.path.join(scratch, "models.json")
     quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    # The run's own settings (`--set`), so an A/B times the actor step it changes (the renderer).
     subprocess.run([f"{args.bin}/actor", "bench", "--config", args.config, "--steps", "50",
-                    "--actor-steps", str(args.actor_steps), "--json", actor_json], **quiet)
+                    "--actor-steps", str(args.actor_steps), "--json", actor_json]
+                   + [x for kv in args.set for x in ("--set", kv)], **quiet)
     subprocess.run([f"{args.bin}/examples/bench_models", "--config", args.config, "--no-pytorch",
                     "--updates", str(args.updates), "--json", models_json], **quiet)
     profile = tomllib.load(open(args.config, "rb"))["profile"]
@@ -105,7 +107,7 @@ def main():
     ap.add_argument("--actor-steps", type=int, default=300)
     ap.add_argument("--updates", type=int, default=5)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="passed on to `learner launch` (an A/B of one setting)")
+                    help="passed on to `learner launch` and `actor bench` (an A/B of one setting)")
     args = ap.parse_args()
     config = tomllib.load(open(args.config, "rb"))
     steps_per_update = config["training"]["actors"] * config["training"]["gather_per_batch"]

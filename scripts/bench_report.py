@@ -141,6 +141,21 @@ def main():
     if os.path.exists(interleaved_path) and run_id(args.dir, "pipeline") is not None:
         out.update(load_json(interleaved_path))
         out["pipeline_efficiency_16"] = out["pipeline_efficiency_16_interleaved"]
+    # The renderer A/B (bench.sh's renderer section): runs alternated vulkan, gl, gl, vulkan, so a
+    # steady drift of the host's speed cancels in the ratio of the means.
+    renderer = {}
+    if run_id(args.dir, "renderer") is not None:
+        for path in sorted(glob.glob(os.path.join(args.dir, "raw", "renderer_*_*.json"))):
+            backend = os.path.basename(path)[:-len(".json")].split("_")[-1]
+            renderer.setdefault(backend, []).append(load_json(path))
+    if {"vulkan", "gl"} <= renderer.keys():
+        mean = lambda runs, k: sum(r[k] for r in runs) / len(runs)
+        for backend, runs in renderer.items():
+            out[f"renderer_{backend}_updates_per_s_16"] = mean(runs, "pipeline_interleaved_updates_per_s")
+            out[f"renderer_{backend}_efficiency_16"] = mean(runs, "pipeline_efficiency_16_interleaved")
+            out[f"renderer_{backend}_step_in_run_ratio_16"] = mean(runs, "pipeline_interleaved_step_in_run_ratio")
+            out[f"renderer_{backend}_step_ms_16"] = mean(runs, "pipeline_interleaved_step_ms")
+        out["renderer_gl_vs_vulkan_updates_per_s_16"] = out["renderer_gl_updates_per_s_16"] / out["renderer_vulkan_updates_per_s_16"]
     runs = {part: run_id(args.dir, part) for part in ["actor_cpu", "models", "scaling"]}
     one_run = None not in runs.values() and len(set(runs.values())) == 1
     update_early, rate_early = out.get("learner_update_ms_cpu"), out.get("actor_steps_per_s_cpu")
@@ -236,6 +251,14 @@ def main():
     else:
         lines += ["- bracketed figure not computed: it needs the scaling section of one `scripts/bench.sh` run, with the "
                   "parts it measures before and after its 16-actor run (bench/raw/pipeline_*.json).", ""]
+    if out.get("renderer_gl_vs_vulkan_updates_per_s_16") is not None:
+        r = lambda b, k: fmt(out.get(f"renderer_{b}_{k}_16"))
+        lines += ["## Renderer: lavapipe against GL on the same rasteriser (16 actors, cpu profile)", "",
+                  "Four pipeline runs, alternated vulkan, gl, gl, vulkan; each figure the mean of its backend's two runs.", "",
+                  "| renderer | updates/s | efficiency | actor step alone (ms) | actor CPU per env step in the run / alone |", "|---|---|---|---|---|"]
+        for b, label in [("vulkan", "lavapipe (`vulkan`, the default)"), ("gl", "GL (`gl`)")]:
+            lines.append(f"| {label} | {r(b, 'updates_per_s')} | {r(b, 'efficiency')} | {r(b, 'step_ms')} | {r(b, 'step_in_run_ratio')}× |")
+        lines += ["", f"GL / lavapipe, updates/s: **{fmt(out['renderer_gl_vs_vulkan_updates_per_s_16'])}×** (`renderer_gl_vs_vulkan_updates_per_s_16`).", ""]
     lines += ["## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
         lines.append(f"- `{k}`: {fmt(out.get(k))} MB")
