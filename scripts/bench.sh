@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Benchmarks side by side (issue 8), each figure with its baseline measured in the same run:
-#   1. the playroom and the full actor step, stage by stage (cpu and paper profiles, one thread);
+#   1. the playroom and the full actor step, stage by stage (cpu and paper profiles, one thread), and
+#      on the cpu profile that step on a last-level cache flushed every turn (--cold);
 #   2. transport: iceoryx2 against a Unix socket with bincode and one memcpy; weights to 16 actors;
 #   3. the learner update against PyTorch on the same network, inputs and thread count;
 #   4. scaling: 1, 2, 4, 8, 16 actors with the learner (`learner launch`), and memory at 16; the
@@ -53,7 +54,10 @@ if [ "$QUICK" = 1 ]; then STEPS=300; ACTOR_STEPS=60; MESSAGES=300; UPDATES=2; fi
 if want actor; then
   for profile in cpu paper; do
     echo "==> actor: playroom and full step, $profile profile"
-    "$BIN/actor" bench --config "configs/$profile.toml" --steps "$STEPS" --actor-steps "$ACTOR_STEPS" \
+    # --cold (cpu only): the same step on a last-level cache flushed every turn, what a turn of 16
+    # actors and a learner on two cores finds; the pipeline section's in-run ratio is read beside it.
+    cold=(); [ "$profile" = cpu ] && cold=(--cold)
+    "$BIN/actor" bench --config "configs/$profile.toml" --steps "$STEPS" --actor-steps "$ACTOR_STEPS" "${cold[@]}" \
       --json "$OUT/raw/actor_$profile.json" | tee "$OUT/raw/actor_$profile.txt"
     stamp "actor_$profile"
   done

@@ -236,6 +236,10 @@ def main():
                   f"{g('ideal_updates_per_s')} (update {g('update_ms')} ms, actor step {g('step_ms')} ms)",
                   f"- in the run, against the parts alone: learner CPU per update {g('update_in_run_ratio')}×, actor CPU per env step "
                   f"{g('step_in_run_ratio')}× (every thread of each process); {g('busy_cores')} cores busy"]
+        if out.get("actor_step_cold_vs_warm_cpu") is not None:
+            lines.append(f"- an actor step alone on a last-level cache flushed every turn (`actor bench --cold`, the actor section): "
+                         f"{fmt(out['actor_step_cold_vs_warm_cpu'])}× the CPU of the warm step (`actor_step_cold_vs_warm_cpu`): "
+                         f"between two turns of one actor the learner's update and the other actors' turns run")
     if out.get("pipeline_efficiency_16_bracketed") is not None:
         b = {w: (fmt(out[f"pipeline_update_ms_{w}_16"]), fmt(out[f"pipeline_step_ms_{w}_16"])) for w in ["before", "after"]}
         lines += [f"- bracketed, the parts measured just before and just after the scaling section's 16-actor run (mean): learner update "

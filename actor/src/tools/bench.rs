@@ -1,6 +1,7 @@
 //! `actor bench`: single-threaded steps per second of one playroom for physics only, render only
 //! (including the readback) and both, for a profile; how often a random policy meets an object;
-//! and the full actor step stage by stage (policy T = the profile's and T = 40).
+//! the full actor step stage by stage (policy T = the profile's and T = 40); and with `--cold`, that
+//! step on a cache flushed every turn.
 
 use std::time::Instant;
 
@@ -11,6 +12,7 @@ use protocol::ConfigArgs;
 
 use super::step_bench;
 use crate::playroom::Playroom;
+use crate::stages::Stages;
 
 /// Options of `actor bench`.
 #[derive(Debug, Clone, clap::Args)]
@@ -23,6 +25,10 @@ pub struct BenchArgs {
     /// Full actor steps timed per stage breakdown (0: skip the breakdown).
     #[arg(long, default_value_t = 300)]
     pub actor_steps: usize,
+    /// Also time the profile's step with the last-level cache flushed every turn
+    /// (`training.gather_per_batch` steps), alternated with warm runs, as the running system sees it.
+    #[arg(long)]
+    pub cold: bool,
     /// Also write the figures as one flat JSON object (keys end in the profile's name).
     #[arg(long)]
     pub json: Option<std::path::PathBuf>,
@@ -83,7 +89,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         for horizon in std::iter::once(own).chain(others) {
             let mut c = config.clone();
             c.policy.horizon = horizon;
-            let stages = step_bench::run(&c, args.actor_steps)?;
+            let stages = step_bench::run(&c, args.actor_steps, 0)?;
             println!("full actor step, K = {}, T = {horizon}, one thread: {:.0} steps/s", c.policy.candidates, stages.steps_per_s());
             for (stage, ms) in stages.rows() {
                 println!("  {stage:<26} {ms:>8.3} ms {:>6.1}%", 100.0 * ms / (1e3 * stages.total / stages.steps as f64));
@@ -104,11 +110,36 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             }
         }
     }
+    if args.cold && args.actor_steps > 0 {
+        let (warm, cold) = cold_against_warm(&config, args.actor_steps)?;
+        put("actor_steps_per_s_cold", cold);
+        put("actor_step_cold_vs_warm", warm / cold);
+    }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&serde_json::Value::Object(out))?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+/// Steps/s of the profile's step warm and with a cold last-level cache every turn, each the mean of
+/// two runs alternated warm, cold, cold, warm (the host's speed drifts between seconds). The ratio
+/// is what a turn's refill costs when nothing of the actor survived in the cache.
+fn cold_against_warm(config: &protocol::Config, steps: usize) -> anyhow::Result<(f64, f64)> {
+    let turn = config.training.gather_per_batch;
+    let (mut warm, mut cold) = (Vec::new(), Vec::new());
+    for flush in [0, turn, turn, 0] {
+        let stages = step_bench::run(config, steps, flush)?;
+        if flush == 0 { &mut warm } else { &mut cold }.push(stages);
+    }
+    let rate = |runs: &[Stages]| runs.iter().map(Stages::steps_per_s).sum::<f64>() / runs.len() as f64;
+    let stage_ms = |runs: &[Stages], i: usize| runs.iter().map(|s| s.rows()[i].1).sum::<f64>() / runs.len() as f64;
+    let (w, c) = (rate(&warm), rate(&cold));
+    println!("the same step, last-level cache flushed every {turn} steps (one turn): {c:.0} steps/s against {w:.0} warm, {:.3}x the CPU", w / c);
+    for (i, (stage, _)) in warm[0].rows().into_iter().enumerate() {
+        println!("  {stage:<26} {:>8.3} ms warm {:>8.3} ms cold", stage_ms(&warm, i), stage_ms(&cold, i));
+    }
+    Ok((w, c))
 }
 
 /// How often a random policy sees an object and is in a play state: the baseline the SP variants'
