@@ -56,7 +56,7 @@ impl CacheFlush {
     }
 
     fn after_step(&mut self, step: usize) {
-        if self.every == 0 || (step + 1) % self.every != 0 {
+        if self.every == 0 || !(step + 1).is_multiple_of(self.every) {
             return;
         }
         for i in (0..self.buffer.len()).step_by(64) {
