@@ -119,8 +119,8 @@ pub struct PlayroomConfig {
     /// lavapipe runs every submit on its queue's submit thread (Mesa starts one for every queue;
     /// 22.3 and 25.0 measured), so each frame hands the core to that thread and back, and among 16
     /// actors on two cores the core often goes to another actor instead (perf sched: 2.0 switches
-    /// between processes per env step, 0.74 with `gl`; alternated 16-actor runs: `gl` 1.07-1.17x
-    /// the updates/s, bench.sh's renderer section; notes/issues.md, sessions 18-19). The
+    /// between processes per env step, 0.74 with `gl`; alternated 16-actor runs: `gl` 1.07-1.20x
+    /// the updates/s, bench.sh's renderer section; notes/issues.md, sessions 18-20). The
     /// frames are the same bytes (a test renders seeded scenes through both); `WGPU_BACKEND`
     /// overrides either. The default stays lavapipe, the CPU renderer the project was specified with.
     pub render_backend: RenderBackend,
