@@ -37,7 +37,13 @@ fn main() -> ExitCode {
         Command::Run(args) => actor::run(&args),
         Command::Snapshot(args) => actor::tools::snapshot::snapshot(&args),
         Command::Shapes(args) => actor::tools::shapes::shapes(&args),
-        Command::Bench(args) => actor::tools::bench::bench(&args),
+        Command::Bench(args) => {
+            let result = actor::tools::bench::bench(&args);
+            // The bench's nodes are dropped: leave no iceoryx2 segment behind, as a stopped run
+            // does not (the launcher does this for `run`).
+            protocol::transport::remove_idle_global_segment();
+            result
+        }
         Command::Selfpred(args) => actor::tools::selfpred::selfpred(&args),
         Command::Dataset(args) => actor::dataset::dataset(&args),
         Command::Replay(args) => actor::tools::replay::replay(&args),

@@ -308,5 +308,7 @@ fn main() -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&Value::Object(out))?).with_context(|| format!("writing {}", path.display()))?;
     }
+    // Every node of this bench is dropped: leave no iceoryx2 segment behind, as a stopped run does not.
+    protocol::transport::remove_idle_global_segment();
     Ok(())
 }
