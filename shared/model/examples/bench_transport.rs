@@ -261,7 +261,14 @@ fn row(out: &mut Map<String, Value>, label: &str, way: &str, message: &str, f: F
 }
 
 fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+    let result = bench(&Args::parse());
+    // Every node of this bench is dropped, on success or error: leave no iceoryx2 segment behind,
+    // as a stopped run does not.
+    protocol::transport::remove_idle_global_segment();
+    result
+}
+
+fn bench(args: &Args) -> anyhow::Result<()> {
     let mut out = Map::new();
     println!("{:<44} {:>9} {:>9} {:>10} {:>9}", "", "p50 µs", "p99 µs", "msg/s", "GB/s");
     for path in &args.config {
@@ -308,7 +315,5 @@ fn main() -> anyhow::Result<()> {
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&Value::Object(out))?).with_context(|| format!("writing {}", path.display()))?;
     }
-    // Every node of this bench is dropped: leave no iceoryx2 segment behind, as a stopped run does not.
-    protocol::transport::remove_idle_global_segment();
     Ok(())
 }
