@@ -84,12 +84,13 @@ def parts(args, scratch):
     """(learner update ms, actor step ms) timed alone, each by the benches bench.sh runs."""
     actor_json, models_json = os.path.join(scratch, "actor.json"), os.path.join(scratch, "models.json")
     quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
-    # The run's own settings (`--set`), so an A/B times the actor step it changes (the renderer).
+    # The run's own settings (`--set`), so an A/B times the parts it changes (the renderer).
     subprocess.run([f"{args.bin}/actor", "bench", "--config", args.config, "--steps", "50",
                     "--actor-steps", str(args.actor_steps), "--json", actor_json]
                    + [x for kv in args.set for x in ("--set", kv)], **quiet)
     subprocess.run([f"{args.bin}/examples/bench_models", "--config", args.config, "--no-pytorch",
-                    "--updates", str(args.updates), "--json", models_json], **quiet)
+                    "--updates", str(args.updates), "--json", models_json]
+                   + [x for kv in args.set for x in ("--set", kv)], **quiet)
     profile = tomllib.load(open(args.config, "rb"))["profile"]
     step_ms = 1e3 / json.load(open(actor_json))[f"actor_steps_per_s_{profile}"]
     update_ms = json.load(open(models_json))[f"learner_update_ms_{profile}"]
@@ -107,10 +108,8 @@ def main():
     ap.add_argument("--actor-steps", type=int, default=300)
     ap.add_argument("--updates", type=int, default=5)
     ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                    help="passed on to `learner launch` and `actor bench` (an A/B of one setting)")
+                    help="passed on to `learner launch`, `actor bench` and `bench_models` (an A/B of one setting)")
     args = ap.parse_args()
-    config = tomllib.load(open(args.config, "rb"))
-    steps_per_update = config["training"]["actors"] * config["training"]["gather_per_batch"]
     cores = os.cpu_count()
     scratch = tempfile.mkdtemp(prefix="bench-pipeline-")
     run_dir = os.path.join(scratch, "run")
@@ -127,6 +126,9 @@ def main():
             if launcher.poll() is not None or time.time() - started > 300:
                 sys.exit(f"bench_pipeline: the run did not start; see {scratch}/launch.log")
             time.sleep(1)
+        # Steps per update from the config the learner resolved (the profile with every `--set`).
+        training = tomllib.load(open(os.path.join(run_dir, "config.toml"), "rb"))["training"]
+        steps_per_update = training["actors"] * training["gather_per_batch"]
         time.sleep(args.warm_up)
         paused = run_pids(run_dir, launcher.pid)
         signal_all(paused, signal.SIGSTOP)
