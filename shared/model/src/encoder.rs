@@ -131,10 +131,13 @@ impl Encoder {
     }
 
     /// Whether libtorch runs a 3×3 conv of this input through its im2col kernel rather than oneDNN:
-    /// a single input of fewer than 20,480 values (its heuristic in `ConvParams::use_mkldnn`), here
-    /// the actor's one RGB frame at 64×64. That kernel is slow on channels-last input (the encode of
-    /// one frame took 1.08× the all-contiguous time), so such a first layer runs on the contiguous
-    /// layout and hands its output on channels-last (0.83× the all-contiguous time).
+    /// a single input of fewer than 20,480 values (its heuristic in `ConvParams::use_mkldnn`). In
+    /// the actor's batch of one that is the RGB frame at 64×64 and every layer after the first
+    /// pool. That kernel is slow on channels-last input (the encode of one frame took 1.08× the
+    /// all-contiguous time; its copies in and out were 11% of an actor step), so such a conv runs
+    /// on the contiguous layout and oneDNN's convs on channels-last. Measured against the first
+    /// layer alone contiguous (session 14's rule), in one process alternated: the encode and the
+    /// world-model loss of one step 0.93–0.96× (notes/issues.md, issue 14, session 22).
     fn takes_im2col(x: &Tensor) -> bool {
         x.size()[0] == 1 && x.numel() < 20_480
     }
@@ -146,11 +149,10 @@ impl Encoder {
         for (i, conv) in self.convs.iter().enumerate() {
             // ReLU in place: the conv output is ours alone, and conv's backward needs only its
             // input, so training is unchanged; one [N,C_i,h,w] buffer fewer per layer.
-            let mut y = if i == 0 && Self::takes_im2col(&x) {
-                channels_last(&conv.forward(&x.contiguous()))
-            } else {
-                conv.forward(&x)
-            };
+            // Each conv gets the layout its kernel is fast on (see `takes_im2col`); a no-op when
+            // the input already has it, so a batch of the learner's runs channels-last throughout.
+            let input = if Self::takes_im2col(&x) { x.contiguous() } else { channels_last(&x) };
+            let mut y = conv.forward(&input);
             let _ = y.relu_();
             x = y; // [N,C_i,h,w]
             if Self::pools_after(i, self.max_pools) {

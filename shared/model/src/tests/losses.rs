@@ -134,8 +134,8 @@ fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
 }
 
 /// The actor encodes one frame at a time and the learner a batch; libtorch runs the two on different
-/// conv kernels (a lone small input's first layer on the contiguous layout, the rest channels-last),
-/// which must give the same latents. Frames of the cpu profile (64×64) and the smoke profile's (32×32),
+/// conv kernels (a lone input's small layers on im2col over the contiguous layout, the rest on
+/// oneDNN over channels-last), which must give the same latents. Frames of the cpu profile (64×64) and the smoke profile's (32×32),
 /// single frames and early-fusion windows.
 #[test]
 fn an_encoder_gives_a_frame_the_same_latent_alone_as_in_a_batch() {
