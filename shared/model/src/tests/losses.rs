@@ -156,6 +156,36 @@ fn an_encoder_gives_a_frame_the_same_latent_alone_as_in_a_batch() {
     }
 }
 
+/// Without autograd the encoder pools with three `maximum`s; that must be libtorch's pool bit for
+/// bit, ties (ReLU's zeros) included and NaN where it has NaN, in both layouts, with libtorch's own pool on odd
+/// sides and small maps. Under autograd it stays libtorch's pool: a tie's gradient goes to one input.
+#[test]
+fn the_encoders_pool_is_libtorchs_bit_for_bit_and_its_gradient_under_autograd() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(2);
+    // Bits, with every NaN as one pattern (which NaN a max returns is the vector unit's choice).
+    let bits = |t: &Tensor| {
+        let values = Vec::<f32>::try_from(t.contiguous().flatten(0, -1)).unwrap();
+        values.iter().map(|v| if v.is_nan() { f32::NAN.to_bits() } else { v.to_bits() }).collect::<Vec<_>>()
+    };
+    let stock = |x: &Tensor| x.max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], true);
+    for size in [[1, 8, 64, 64], [3, 16, 32, 32], [2, 8, 16, 16], [1, 4, 17, 16], [1, 16, 8, 8]] {
+        let x = Tensor::randn(size, (Kind::Float, Device::Cpu)).relu(); // about half zeros: ties
+        let _ = x.narrow(1, 0, 1).narrow(2, 2, 1).narrow(3, 3, 1).fill_(f64::NAN);
+        let channels_last = x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2]);
+        for x in [&x, &channels_last] {
+            let pooled = tch::no_grad(|| crate::encoder::max_pool_2x2(x));
+            assert_eq!(pooled.size(), stock(x).size(), "{size:?}");
+            assert!(bits(&pooled) == bits(&stock(x)), "{size:?}: the pool differs from libtorch's");
+        }
+    }
+    let zeros = Tensor::zeros([1, 2, 16, 16], (Kind::Float, Device::Cpu)).set_requires_grad(true);
+    crate::encoder::max_pool_2x2(&zeros).sum(Kind::Float).backward();
+    let grad = zeros.grad();
+    assert_eq!(grad.max().double_value(&[]), 1.0, "each window's gradient goes to one input");
+    assert_eq!(grad.sum(Kind::Float).double_value(&[]), 2.0 * 8.0 * 8.0);
+}
+
 /// Early fusion compares frames: the ID logits change when the window's frames are reordered,
 /// and a single frame enters as a still window (the same as passing it three times).
 #[test]
