@@ -148,7 +148,18 @@ impl Encoder {
         }; // [N,k,H,W,3]
         let s = windows.size();
         assert_eq!(s[1], self.frames_in, "encoder takes {} frames per input, got {:?}", self.frames_in, s);
-        let nhwc = windows.permute([0, 2, 3, 1, 4]).reshape([s[0], s[2], s[3], 3 * s[1]]).to_kind(Kind::Float) / 255.0; // [N,H,W,3k]
+        let (n, k, h, w) = (s[0], s[1], s[2], s[3]);
+        let nhwc = if k == 1 {
+            windows.reshape([n, h, w, 3]) // a view
+        } else {
+            // Through the planar layout: two u8 copies whose inner loops run along a row of pixels
+            // and over the 3k channels. One permute to [N,H,W,k,3] runs libtorch's copy in loops
+            // of 3 bytes: 3.0 against 1.25 ms for the learner's 32 windows at 64×64 (5% of its
+            // update), the same bytes.
+            let planar = windows.permute([0, 1, 4, 2, 3]).contiguous().view([n, 3 * k, h, w]); // [N,3k,H,W]
+            planar.permute([0, 2, 3, 1]).contiguous() // [N,H,W,3k]
+        };
+        let nhwc = nhwc.to_kind(Kind::Float) / 255.0; // [N,H,W,3k]
         nhwc.permute([0, 3, 1, 2]) // [N,3k,H,W], channels-last strides
     }
 

@@ -156,6 +156,30 @@ fn an_encoder_gives_a_frame_the_same_latent_alone_as_in_a_batch() {
     }
 }
 
+/// The encoder's input: channel 3·frame + colour of each pixel, for windows and for single frames
+/// (a still window), whatever the memory layout the conv stack gets.
+#[test]
+fn preprocess_puts_colour_c_of_frame_f_in_channel_3f_plus_c() {
+    let (n, k, h, w) = (2i64, 3i64, 5i64, 4i64);
+    let value = |i: i64, f: i64, y: i64, x: i64, c: i64| (((i * 3 + f) * 3 + c) * 7 + y * 2 + x) % 256;
+    let mut bytes = Vec::new();
+    for i in 0..n { for f in 0..k { for y in 0..h { for x in 0..w { for c in 0..3 {
+        bytes.push(value(i, f, y, x, c) as u8);
+    } } } } }
+    let windows = Tensor::from_slice(&bytes).view([n, k, h, w, 3]);
+    let vs = tch::nn::VarStore::new(Device::Cpu);
+    let encoder = crate::Encoder::new(vs.root(), &[4, 4], 8, h, w, EncoderOptions { frames_in: k, ..Default::default() });
+    let x = encoder.preprocess(&windows);
+    let still = encoder.preprocess(&windows.select(1, 1));
+    assert_eq!(x.size(), [n, 3 * k, h, w]);
+    for i in 0..n { for f in 0..k { for y in 0..h { for xx in 0..w { for c in 0..3 {
+        let got = x.double_value(&[i, 3 * f + c, y, xx]) * 255.0;
+        assert!((got - value(i, f, y, xx, c) as f64).abs() < 1e-3, "window {i}, frame {f}, ({y},{xx}), colour {c}: {got}");
+        let got = still.double_value(&[i, 3 * f + c, y, xx]) * 255.0;
+        assert!((got - value(i, 1, y, xx, c) as f64).abs() < 1e-3, "still window {i}, ({y},{xx}), colour {c}: {got}");
+    } } } } }
+}
+
 /// Without autograd the encoder pools with three `maximum`s; that must be libtorch's pool bit for
 /// bit, ties (ReLU's zeros) included and NaN where it has NaN, in both layouts, with libtorch's own pool on odd
 /// sides and small maps. Under autograd it stays libtorch's pool: a tie's gradient goes to one input.
