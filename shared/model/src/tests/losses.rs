@@ -135,8 +135,8 @@ fn encoder_gives_every_layer_and_its_top_size_fits_every_profile_image() {
 
 /// The actor encodes one frame at a time and the learner a batch; libtorch runs the two on different
 /// conv kernels (a lone input's small layers on im2col over the contiguous layout, the rest on
-/// oneDNN over channels-last), which must give the same latents. Frames of the cpu profile (64×64) and the smoke profile's (32×32),
-/// single frames and early-fusion windows.
+/// oneDNN over channels-last), which must give the same latents. Frames of the cpu profile (64×64)
+/// and the smoke profile's (32×32), single frames and early-fusion windows.
 #[test]
 fn an_encoder_gives_a_frame_the_same_latent_alone_as_in_a_batch() {
     let _rng = super::rng_lock();
@@ -162,27 +162,39 @@ fn an_encoder_gives_a_frame_the_same_latent_alone_as_in_a_batch() {
 fn preprocess_puts_colour_c_of_frame_f_in_channel_3f_plus_c() {
     let (n, k, h, w) = (2i64, 3i64, 5i64, 4i64);
     let value = |i: i64, f: i64, y: i64, x: i64, c: i64| (((i * 3 + f) * 3 + c) * 7 + y * 2 + x) % 256;
-    let mut bytes = Vec::new();
-    for i in 0..n { for f in 0..k { for y in 0..h { for x in 0..w { for c in 0..3 {
-        bytes.push(value(i, f, y, x, c) as u8);
-    } } } } }
+    let pixels = || (0..h).flat_map(|y| (0..w).map(move |x| (y, x)));
+    let mut bytes = Vec::new(); // [n,k,h,w,3], row-major
+    for i in 0..n {
+        for f in 0..k {
+            for (y, x) in pixels() {
+                bytes.extend((0..3).map(|c| value(i, f, y, x, c) as u8));
+            }
+        }
+    }
     let windows = Tensor::from_slice(&bytes).view([n, k, h, w, 3]);
     let vs = tch::nn::VarStore::new(Device::Cpu);
     let encoder = crate::Encoder::new(vs.root(), &[4, 4], 8, h, w, EncoderOptions { frames_in: k, ..Default::default() });
     let x = encoder.preprocess(&windows);
-    let still = encoder.preprocess(&windows.select(1, 1));
+    let still = encoder.preprocess(&windows.select(1, 1)); // frame 1 alone, as a still window
     assert_eq!(x.size(), [n, 3 * k, h, w]);
-    for i in 0..n { for f in 0..k { for y in 0..h { for xx in 0..w { for c in 0..3 {
-        let got = x.double_value(&[i, 3 * f + c, y, xx]) * 255.0;
-        assert!((got - value(i, f, y, xx, c) as f64).abs() < 1e-3, "window {i}, frame {f}, ({y},{xx}), colour {c}: {got}");
-        let got = still.double_value(&[i, 3 * f + c, y, xx]) * 255.0;
-        assert!((got - value(i, 1, y, xx, c) as f64).abs() < 1e-3, "still window {i}, ({y},{xx}), colour {c}: {got}");
-    } } } } }
+    for i in 0..n {
+        for f in 0..k {
+            for (y, xx) in pixels() {
+                for c in 0..3 {
+                    let got = x.double_value(&[i, 3 * f + c, y, xx]) * 255.0;
+                    assert!((got - value(i, f, y, xx, c) as f64).abs() < 1e-3, "window {i}, frame {f}, ({y},{xx}), colour {c}: {got}");
+                    let got = still.double_value(&[i, 3 * f + c, y, xx]) * 255.0;
+                    assert!((got - value(i, 1, y, xx, c) as f64).abs() < 1e-3, "still window {i}, ({y},{xx}), colour {c}: {got}");
+                }
+            }
+        }
+    }
 }
 
 /// Without autograd the encoder pools with three `maximum`s; that must be libtorch's pool bit for
-/// bit, ties (ReLU's zeros) included and NaN where it has NaN, in both layouts, with libtorch's own pool on odd
-/// sides and small maps. Under autograd it stays libtorch's pool: a tie's gradient goes to one input.
+/// bit, ties (ReLU's zeros) included and NaN where it has NaN, in both layouts, with libtorch's own
+/// pool on odd sides and small maps. Under autograd it stays libtorch's pool: a tie's gradient goes
+/// to one input.
 #[test]
 fn the_encoders_pool_is_libtorchs_bit_for_bit_and_its_gradient_under_autograd() {
     let _rng = super::rng_lock();
