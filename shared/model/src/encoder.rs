@@ -131,8 +131,9 @@ impl Encoder {
 
     /// u8 frames [N,H,W,3], or windows [N,k,H,W,3] with k = `frames_in`, → float [N,3k,H,W] in
     /// [0, 1], channel index 3·frame + colour. The values are laid out channels-last in memory
-    /// ([N,H,W,3k], viewed as NCHW): libtorch then runs every conv, ReLU and pool of the stack on
-    /// that layout, which is what oneDNN's convolutions and the CPU max-pool are fast on. The same
+    /// ([N,H,W,3k], viewed as NCHW): libtorch then runs the stack's convs, ReLUs and pools on that
+    /// layout, which is what oneDNN's convolutions and the CPU max-pool are fast on (the convs it
+    /// sends to im2col excepted, see `takes_im2col`). The same
     /// values as the contiguous NCHW layout (logical indexing does not change with strides); only
     /// the order of the convolutions' sums does, within the PyTorch parity check's 1e-4. Measured
     /// on the cpu profile, one thread, old and new binaries alternated: a learner update at batch 32
