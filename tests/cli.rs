@@ -160,3 +160,34 @@ fn a_bad_playroom_umask_is_refused_with_exit_2() {
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("PLAYROOM_UMASK") && text.contains("rw-r--r--"), "{text}");
 }
+
+/// A failure names what failed and why, once: an error either says what it wraps or passes it on
+/// for the binary's `{:#}` to print, never both.
+#[test]
+fn an_unreadable_file_is_named_with_its_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing_run = dir.path().join("run");
+    let missing_plan = dir.path().join("plan.toml");
+    for args in [
+        vec!["validate", "--run-dir", missing_run.to_str().unwrap()],
+        vec!["campaign", "--plan", missing_plan.to_str().unwrap()],
+    ] {
+        let (code, text) = run("learner", &args);
+        assert_eq!(code, 2, "{args:?}: {text}");
+        assert!(text.contains(dir.path().to_str().unwrap()), "names the file: {text}");
+        assert_eq!(text.matches("No such file or directory").count(), 1, "says why once: {text}");
+    }
+    // A plan whose run has a bad config value: the refusal carries the config's own words.
+    let plan = dir.path().join("bad.toml");
+    std::fs::write(
+        &plan,
+        format!(
+            "config = {:?}\nruns_dir = \"c\"\n[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"policy.beta=-1\"]\n",
+            smoke_config()
+        ),
+    )
+    .unwrap();
+    let (code, text) = run("learner", &["campaign", "--plan", plan.to_str().unwrap()]);
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("run `a`") && text.contains("policy.beta"), "{text}");
+}

@@ -54,7 +54,7 @@ impl Counters {
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("checkpoint I/O at {path}: {source}")]
+    #[error("checkpoint I/O at {path}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is not a valid checkpoint: {reason}")]
     Invalid { path: PathBuf, reason: String },
@@ -147,7 +147,7 @@ pub fn newest(dir: &Path) -> Option<(PathBuf, Counters, Vec<u8>)> {
     for path in list(dir) {
         match load(&path) {
             Ok((c, s)) => return Some((path, c, s)),
-            Err(e) => tracing::warn!("skipping checkpoint: {e}"),
+            Err(e) => tracing::warn!("skipping checkpoint: {:#}", anyhow::Error::new(e)),
         }
     }
     None

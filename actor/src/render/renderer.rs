@@ -20,9 +20,9 @@ const OBJECT: u32 = 5;
 /// Errors while setting up the renderer.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    #[error("no wgpu adapter (neither a GPU nor lavapipe/llvmpipe): {0}")]
+    #[error("no wgpu adapter (neither a GPU nor lavapipe/llvmpipe)")]
     NoAdapter(#[from] wgpu::RequestAdapterError),
-    #[error("wgpu device request failed: {0}")]
+    #[error("wgpu device request failed")]
     Device(#[from] wgpu::RequestDeviceError),
 }
 

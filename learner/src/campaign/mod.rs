@@ -52,7 +52,8 @@ pub struct CampaignArgs {
 }
 
 pub fn campaign(args: &CampaignArgs) -> Result<()> {
-    let plan = LoadedPlan::load(&args.plan).map_err(|e| protocol::UsageError(e.to_string()))?;
+    // `{:#}`: the refusal with what it wraps (a run's config error, the reason a read failed).
+    let plan = LoadedPlan::load(&args.plan).map_err(|e| protocol::UsageError(format!("{:#}", anyhow::Error::new(e))))?;
     let states = || plan.plan.runs.iter().map(|r| RunState::read(&plan, r)).collect::<Vec<_>>();
     print!("{}", progress::table(&states()));
     if args.status {
@@ -228,7 +229,7 @@ impl Steps {
     fn train(&self, plan: &LoadedPlan, sets: &[String], config: &protocol::Config, dir: &Path, actors: Option<usize>) -> Result<()> {
         let mut cmd = Command::new(&self.exe);
         cmd.arg("launch").arg("--config").arg(&plan.plan.config).arg("--run-dir").arg(dir);
-        if run_dir::holds_run(dir).map_err(|e| anyhow::anyhow!("{e}"))?.is_some() {
+        if run_dir::holds_run(dir)?.is_some() {
             cmd.arg("--resume");
         }
         for set in sets {

@@ -104,13 +104,13 @@ const OWNED_KEYS: [&str; 4] = ["model.variant", "training.seed", "training.max_u
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
-    #[error("reading the plan {path}: {source}")]
+    #[error("reading the plan {path}")]
     Read { path: PathBuf, source: std::io::Error },
     #[error("plan {path}: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("plan {path}, run `{run}`: {message}")]
     Run { path: PathBuf, run: String, message: String },
-    #[error("plan {path}, run `{run}`: {source}")]
+    #[error("plan {path}, run `{run}`")]
     Config { path: PathBuf, run: String, source: ConfigError },
 }
 
@@ -300,7 +300,7 @@ mod tests {
         ];
         for (body, expected) in cases {
             let (_dir, path) = write_plan(body);
-            let err = LoadedPlan::load(&path).unwrap_err().to_string();
+            let err = format!("{:#}", anyhow::Error::new(LoadedPlan::load(&path).unwrap_err()));
             assert!(err.contains(expected), "{body:?}: {err}");
         }
     }

@@ -100,11 +100,11 @@ pub enum RunDirError {
         dir.display(), path.display(), lines(differences), path.display(), MAY_CHANGE_ON_RESUME.join(", ")
     )]
     ConfigDiffers { dir: PathBuf, path: PathBuf, differences: Vec<Difference> },
-    #[error("reading {}: {source}", path.display())]
+    #[error("reading {}", path.display())]
     Read { path: PathBuf, source: std::io::Error },
     #[error("{} is not a config this version can compare: {message}", path.display())]
     BadConfig { path: PathBuf, message: String },
-    #[error("cannot move the run directory {} aside to {}: {source}", from.display(), to.display())]
+    #[error("cannot move the run directory {} aside to {}", from.display(), to.display())]
     MoveAside { from: PathBuf, to: PathBuf, source: std::io::Error },
 }
 

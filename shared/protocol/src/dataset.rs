@@ -124,7 +124,7 @@ impl Manifest {
 
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
-    #[error("dataset I/O at {path}: {source}")]
+    #[error("dataset I/O at {path}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: {reason}")]
     Manifest { path: PathBuf, reason: String },

@@ -38,7 +38,7 @@ pub struct Config {
 /// What can go wrong while loading a config. Every variant names the file, key or field involved.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read config file {path}: {source}")]
+    #[error("cannot read config file {path}")]
     Read {
         path: PathBuf,
         #[source]
@@ -50,7 +50,7 @@ pub enum ConfigError {
     Override { assignment: String, reason: String },
     #[error("invalid config: {field}: {rule}")]
     Invalid { field: String, rule: String },
-    #[error("cannot write resolved config to {path}: {source}")]
+    #[error("cannot write resolved config to {path}")]
     Write {
         path: PathBuf,
         #[source]
