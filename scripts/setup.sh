@@ -55,11 +55,28 @@ else
   step "Debian packages present (${DEB_PACKAGES[*]})"
 fi
 
+# Refuse a step that cannot fit before it starts, naming what it needs: half-way, pip's and cargo's
+# "No space left on device" leaves a half-made venv or target behind and names neither.
+need_space() {
+  local need_gb="$1" what="$2" free_gb mount
+  free_gb="$(df -Pk "$ROOT" | awk 'NR == 2 { print int($4 / 1048576) }')"
+  mount="$(df -Pk "$ROOT" | awk 'NR == 2 { print $6 }')"
+  if [ "$free_gb" -lt "$need_gb" ]; then
+    echo "setup.sh: $what needs about $need_gb GB free on $mount, which has $free_gb GB; free some space and run it again" >&2
+    exit 1
+  fi
+}
+
 # --- 2. Python venv with torch ---------------------------------------------------------------------
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "${PY_PACKAGES[*]}" ]; then
-  step "creating .venv with ${PY_PACKAGES[*]} (about 4 GB, 1-2 minutes)"
+  # The venv holds 5.4 GB once made (torch 1.2, its CUDA libraries 3.0, triton 1.0: PyPI has no
+  # CPU-only torch and download.pytorch.org is not reachable here), and pip keeps the wheels it
+  # downloaded (about 3 GB) in a temporary directory until it has installed them all; with no
+  # cache, as nothing here reinstalls them, they do not stay.
+  [ -x "$VENV/bin/python" ] || need_space 9 "the Python venv (torch==$TORCH_VERSION and its CUDA libraries)"
+  step "creating .venv with ${PY_PACKAGES[*]} (about 5.5 GB, 1-2 minutes)"
   [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
-  "$VENV/bin/pip" install --quiet --disable-pip-version-check "${PY_PACKAGES[@]}"
+  "$VENV/bin/pip" install --quiet --disable-pip-version-check --no-cache-dir "${PY_PACKAGES[@]}"
   "$VENV/bin/python" - "$TORCH_VERSION" <<'PY'
 import sys, torch
 want = sys.argv[1]
@@ -87,6 +104,8 @@ for var in $(compgen -e); do
   esac
 done
 if [ "$BUILD" = 1 ]; then
+  # A fresh clone's target/ holds about 4 GB after scripts/test.sh; the binaries alone, less.
+  [ -d "$ROOT/target/release" ] || need_space 4 "the first release build"
   step "building the workspace (release; the first build takes about 10 minutes on 2 cores)"
   if [ "$QUIET" = 1 ]; then
     # Quiet (launch.sh) still says so when the build has real work (a first build, or a rebuild

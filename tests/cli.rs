@@ -191,3 +191,25 @@ fn an_unreadable_file_is_named_with_its_cause_once() {
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("run `a`") && text.contains("policy.beta"), "{text}");
 }
+
+/// A set-up short of disk refuses before the step, naming what it needs and what is free, and
+/// leaves no half-made venv (a full disk used to end pip half-way with only its own OSError).
+#[test]
+fn set_up_without_room_for_the_venv_says_so_before_starting_it() {
+    if !std::process::Command::new("unshare").args(["--mount", "true"]).status().is_ok_and(|s| s.success()) {
+        return missing_prerequisite("set_up_without_room_for_the_venv_says_so_before_starting_it", "unshare --mount (root) mounts the small disk");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let small = dir.path().display().to_string();
+    let setup = root().join("scripts/setup.sh").display().to_string();
+    // A 64 MB tmpfs, private to this mount namespace, holds a copy of the script as its clone.
+    let script = format!(
+        "mount -t tmpfs -o size=64m tmpfs {small} && mkdir {small}/scripts && cp {setup} {small}/scripts/ \
+         && {{ {small}/scripts/setup.sh --no-build; echo \"exit=$?\"; ls -A {small}; }}"
+    );
+    let (code, text) = output(std::process::Command::new("unshare").args(["--mount", "--propagation", "private", "sh", "-c", &script]));
+    assert_eq!(code, 0, "the small disk was not set up: {text}");
+    assert!(text.contains("exit=1"), "set-up did not fail: {text}");
+    assert!(text.contains("Python venv") && text.contains("needs about 9 GB free") && text.contains("which has 0 GB"), "{text}");
+    assert!(!text.contains(".venv") && !text.contains("creating .venv"), "set-up started the venv it had no room for: {text}");
+}
