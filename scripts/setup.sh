@@ -59,8 +59,7 @@ fi
 # "No space left on device" leaves a half-made venv or target behind and names neither.
 need_space() {
   local need_gb="$1" what="$2" free_gb mount
-  free_gb="$(df -Pk "$ROOT" | awk 'NR == 2 { print int($4 / 1048576) }')"
-  mount="$(df -Pk "$ROOT" | awk 'NR == 2 { print $6 }')"
+  read -r free_gb mount < <(df -Pk "$ROOT" | awk 'NR == 2 { print int($4 / 1048576), $6 }')
   if [ "$free_gb" -lt "$need_gb" ]; then
     echo "setup.sh: $what needs about $need_gb GB free on $mount, which has $free_gb GB; free some space and run it again" >&2
     exit 1
