@@ -36,11 +36,13 @@ const SLICE_RNG: u64 = 0x5eed_511c;
 
 mod credits;
 mod decisions;
+pub(crate) mod episodes;
 mod preview;
 mod seeds;
 mod weights;
 use credits::Credits;
-use decisions::{Decisions, StateKind};
+use decisions::Decisions;
+use episodes::Episodes;
 use weights::WeightsState;
 use preview::Previews;
 
@@ -77,6 +79,8 @@ pub struct ActorLoop {
     credit_waited_logged: f64,
     /// The policy's decisions since the last stage log, by kind of state.
     decisions: Decisions,
+    /// Play episodes since the last stage log: how long, and what ended them.
+    episodes: Episodes,
     previews: Previews,
 }
 
@@ -117,6 +121,7 @@ impl ActorLoop {
             credit_waited: 0.0,
             credit_waited_logged: 0.0,
             decisions: Decisions::default(),
+            episodes: Episodes::default(),
         })
     }
 
@@ -141,7 +146,9 @@ impl ActorLoop {
             }
             if self.step.is_multiple_of(STAGE_LOG_EVERY) {
                 self.log_stages(log_started.elapsed().as_secs_f64());
-                self.decisions.log(self.id, self.weights_state.policy_version.unwrap_or(0));
+                let version = self.weights_state.policy_version.unwrap_or(0);
+                self.decisions.log(self.id, version);
+                self.episodes.log(self.id, version);
                 log_started = Instant::now();
             }
         }
@@ -192,10 +199,12 @@ impl ActorLoop {
 
         // Act on o_t (random until the history holds two frames of this scene).
         let (prev, current) = self.window.newest().expect("o_t encoded");
-        let (action, decision) = self.policy.decide(&self.models, prev, current);
-        if let Some(d) = decision {
-            self.decisions.record(StateKind::of(self.playroom.ground_truth()), &d);
+        let (action, scored) = self.policy.decide_scored(&self.models, prev, current);
+        let before = *self.playroom.ground_truth();
+        if let Some(s) = &scored {
+            self.decisions.record_scored(&self.config.playroom, &before, s, &action);
         }
+        let decision = scored.map(|s| s.decision);
         lap(&mut self.timer, |s| &mut s.policy);
         let physics = self.playroom.step_physics(&action);
         lap(&mut self.timer, |s| &mut s.physics);
@@ -224,6 +233,7 @@ impl ActorLoop {
         lap(&mut self.timer, |s| &mut s.world_model_loss);
         self.history.push_frame(self.step, self.playroom.scene_id(), self.playroom.frame(), truth, loss);
         self.count(&truth);
+        self.episodes.step(&self.config.playroom, &before, &truth, physics.scene_over);
 
         let go_on = !self.step.is_multiple_of(self.config.training.gather_per_batch as u64) || self.contribute()?;
         lap(&mut self.timer, |s| &mut s.history_publish);

@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use protocol::ConfigArgs;
 
 use super::step_bench;
+use crate::actor_loop::episodes::{Ending, Episodes};
 use crate::playroom::Playroom;
 use crate::stages::Stages;
 
@@ -29,6 +30,10 @@ pub struct BenchArgs {
     /// (`training.gather_per_batch` steps), alternated with warm runs, as the running system sees it.
     #[arg(long)]
     pub cold: bool,
+    /// The random policy's occupancy (10 × --steps env steps) is measured over this many scenes of
+    /// equal length, each a fresh room, so its play share comes with a spread over rooms.
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..))]
+    pub scenes: u64,
     /// Also write the figures as one flat JSON object (keys end in the profile's name).
     #[arg(long)]
     pub json: Option<std::path::PathBuf>,
@@ -69,7 +74,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     for (name, r) in [("physics only", physics), ("render only (incl. readback)", render), ("physics + render", both)] {
         println!("{name:<28} {r:>12.0} {:>12.3}", 1000.0 / r);
     }
-    let (in_view, play) = occupancy(&mut playroom, &mut rng, 10 * args.steps);
+    let (in_view, play) = occupancy(&mut playroom, &mut rng, 10 * args.steps, args.scenes as usize);
     let name = &config.profile;
     let mut out = serde_json::Map::new();
     let mut put = |key: &str, value: f64| {
@@ -143,34 +148,64 @@ fn cold_against_warm(config: &protocol::Config, steps: usize) -> anyhow::Result<
 }
 
 /// How often a random policy sees an object and is in a play state: the baseline the SP variants'
-/// play frequency is compared with, and the first thing room size and speeds change.
-/// Returns the shares of steps with an object in view and in a play state.
-fn occupancy(playroom: &mut Playroom, rng: &mut ChaCha8Rng, steps: usize) -> (f64, f64) {
+/// play frequency is compared with, and the first thing room size, speeds and pushes change.
+/// `scenes` fresh rooms of equal length share the steps, so the play share's spread over rooms is
+/// seen; play episodes are tallied as a running actor tallies them. Returns the shares of steps
+/// with an object in view and in a play state.
+fn occupancy(playroom: &mut Playroom, rng: &mut ChaCha8Rng, steps: usize, scenes: usize) -> (f64, f64) {
     let (mut in_view, mut near, mut play, mut distance) = (0usize, 0usize, 0usize, 0.0f64);
     // In view by agent–object distance, 0.5 m bins up to 3 m: how often a near object is seen.
     let mut by_distance = [[0usize; 2]; 6];
-    let delta = playroom.config().delta;
-    for _ in 0..steps {
-        let a: Vec<f32> = (0..playroom.action_dim()).map(|_| rng.random_range(-1.0..=1.0)).collect();
-        playroom.step(&a);
-        let truth = playroom.ground_truth();
-        in_view += (truth.n_in_view > 0) as usize;
-        play += (truth.n_actionable > 0) as usize;
-        near += truth.objects[..truth.n_objects as usize].iter().any(|o| o.distance <= delta) as usize;
-        for o in &truth.objects[..truth.n_objects as usize] {
-            let bin = &mut by_distance[((o.distance / 0.5) as usize).min(5)];
-            bin[0] += 1;
-            bin[1] += o.in_view as usize;
+    let cfg = playroom.config().clone();
+    let per_scene = (steps / scenes).max(1);
+    let steps = per_scene * scenes;
+    let mut episodes = Episodes::default();
+    let mut scene_play = Vec::with_capacity(scenes);
+    for _ in 0..scenes {
+        playroom.reset();
+        playroom.set_scene_length(per_scene as u64);
+        let mut played = 0usize;
+        for _ in 0..per_scene {
+            let before = *playroom.ground_truth();
+            let a: Vec<f32> = (0..playroom.action_dim()).map(|_| rng.random_range(-1.0..=1.0)).collect();
+            let new_scene = playroom.step(&a).new_scene;
+            let truth = *playroom.ground_truth();
+            episodes.step(&cfg, &before, &truth, new_scene);
+            if new_scene {
+                // The scene ended early (an object left the room): the rest of its steps count in
+                // the next room, which is as fresh as the loop's own.
+                playroom.set_scene_length(per_scene as u64);
+            }
+            in_view += (truth.n_in_view > 0) as usize;
+            play += (truth.n_actionable > 0) as usize;
+            played += (truth.n_actionable > 0) as usize;
+            near += truth.objects[..truth.n_objects as usize].iter().any(|o| o.distance <= cfg.delta) as usize;
+            for o in &truth.objects[..truth.n_objects as usize] {
+                let bin = &mut by_distance[((o.distance / 0.5) as usize).min(5)];
+                bin[0] += 1;
+                bin[1] += o.in_view as usize;
+            }
+            distance += truth.mean_distance as f64;
         }
-        distance += truth.mean_distance as f64;
+        scene_play.push(100.0 * played as f64 / per_scene as f64);
     }
     let pct = |n: usize| 100.0 * n as f64 / steps as f64;
     println!(
-        "random policy, {steps} steps: an object in view {:.2}%, within δ {:.2}%, play states {:.2}%, mean object distance {:.2} m",
+        "random policy, {steps} steps in {scenes} scenes of {per_scene}: an object in view {:.2}%, within δ {:.2}%, play states {:.2}%, mean object distance {:.2} m",
         pct(in_view),
         pct(near),
         pct(play),
         distance / steps as f64
+    );
+    let mean = scene_play.iter().sum::<f64>() / scenes as f64;
+    let sd = (scene_play.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / (scenes.max(2) - 1) as f64).sqrt();
+    scene_play.sort_by(f64::total_cmp);
+    let at = |q: f64| scene_play[((q * (scenes - 1) as f64).round() as usize).min(scenes - 1)];
+    println!(
+        "  play share over the {scenes} scenes: mean {mean:.2}%, standard error {:.2}%, 10th–90th percentile {:.2}–{:.2}%",
+        sd / (scenes as f64).sqrt(),
+        at(0.1),
+        at(0.9)
     );
     let bins: Vec<String> = by_distance
         .iter()
@@ -179,6 +214,22 @@ fn occupancy(playroom: &mut Playroom, rng: &mut ChaCha8Rng, steps: usize) -> (f6
         .map(|(i, b)| format!("{:.1}–{}: {:.1}%", 0.5 * i as f64, if i == 5 { "∞".to_string() } else { format!("{:.1}", 0.5 * (i + 1) as f64) }, 100.0 * b[1] as f64 / b[0] as f64))
         .collect();
     println!("  object in view by distance (m): {}", bins.join(", "));
+    let t = episodes.take();
+    if t.episodes > 0 {
+        let share = |e: Ending| 100.0 * t.by_ending[e as usize] as f64 / t.episodes as f64;
+        println!(
+            "  play episodes: {}, mean length {:.2} steps, longest {}; ended by scene end {:.1}%, object thrown up {:.1}%, out of reach {:.1}%, agent turned away {:.1}%, out of view {:.1}%; facing a wall < 1 m {:.1}% of steps",
+            t.episodes,
+            t.play_steps as f64 / t.episodes as f64,
+            t.longest,
+            share(Ending::SceneEnd),
+            share(Ending::Airborne),
+            share(Ending::OutOfReach),
+            share(Ending::TurnedAway),
+            share(Ending::OutOfView),
+            100.0 * t.facing_wall as f64 / t.steps as f64
+        );
+    }
     (in_view as f64 / steps as f64, play as f64 / steps as f64)
 }
 

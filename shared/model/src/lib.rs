@@ -19,7 +19,7 @@ mod world_model;
 pub use encoder::{Encoder, EncoderOptions};
 pub use models::{Architecture, Encoding, Models};
 pub use optim::Adam;
-pub use policy::{sample_boltzmann, score_candidates, Decision, Policy};
+pub use policy::{sample_boltzmann, score_candidates, Decision, Policy, Scored};
 pub use self_model::SelfModel;
 pub use targets::{thresh_action, thresh_loss};
 pub use trainer::{all_finite, Batch, BatchLosses, SkippedUpdate, TrainLosses, Trainer};

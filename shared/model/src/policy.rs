@@ -34,18 +34,28 @@ impl Policy {
     /// was drawn without it (an RP variant, or before two frames of the scene). Non-finite scores
     /// still give a decision (acted on uniformly, every candidate in play), which tallies leave out.
     pub fn decide(&self, models: &Models, prev: Option<&Encoding>, cur: &Encoding) -> (Vec<f32>, Option<Decision>) {
+        let (action, scored) = self.decide_scored(models, prev, cur);
+        (action, scored.map(|s| s.decision))
+    }
+
+    /// `decide`, with every candidate and its σ (the actor's instruments read which actions the
+    /// self-model rates high: pushes in play, moves towards an object in view).
+    pub fn decide_scored(&self, models: &Models, prev: Option<&Encoding>, cur: &Encoding) -> (Vec<f32>, Option<Scored>) {
         tch::no_grad(|| {
-            let (action, decision) = match prev {
+            let (action, scored) = match prev {
                 Some(prev) if self.self_model => {
                     let candidates = self.uniform(self.candidates, models); // [K,A]
                     let scores = score_candidates(models, prev, cur, &candidates); // [K]
                     let chosen = sample_boltzmann(&scores, self.beta);
                     let sigma = Vec::<f32>::try_from(scores.to_device(tch::Device::Cpu)).expect("f32 scores");
-                    (candidates.get(chosen), Some(Decision::new(&sigma, self.beta, chosen as usize)))
+                    let decision = Decision::new(&sigma, self.beta, chosen as usize);
+                    let all = Vec::<f32>::try_from(candidates.to_device(tch::Device::Cpu).flatten(0, 1)).expect("f32 candidates");
+                    let scored = Scored { decision, candidates: all, sigma, action_dim: self.action_dim as usize };
+                    (candidates.get(chosen), Some(scored))
                 }
                 _ => (self.uniform(1, models).get(0), None),
             }; // [A]
-            (Vec::<f32>::try_from(action.to_device(tch::Device::Cpu)).expect("f32 action"), decision)
+            (Vec::<f32>::try_from(action.to_device(tch::Device::Cpu)).expect("f32 action"), scored)
         })
     }
 
@@ -57,6 +67,22 @@ impl Policy {
 
     fn uniform(&self, k: i64, models: &Models) -> Tensor {
         Tensor::rand([k, self.action_dim], (Kind::Float, models.device())) * 2.0 - 1.0 // [K,A] in [−1,1)
+    }
+}
+
+/// A decision with what it chose among: the K candidates (row-major [K,A]) and their σ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scored {
+    pub decision: Decision,
+    pub candidates: Vec<f32>,
+    pub sigma: Vec<f32>,
+    pub action_dim: usize,
+}
+
+impl Scored {
+    /// Candidate `k`'s action.
+    pub fn candidate(&self, k: usize) -> &[f32] {
+        &self.candidates[k * self.action_dim..(k + 1) * self.action_dim]
     }
 }
 
