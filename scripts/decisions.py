@@ -88,11 +88,11 @@ def decisions(run_dir, window):
 def episodes(run_dir, window):
     """window -> summed counts of the episode lines."""
     table = {}
-    keys = ["steps", "facing_wall", "episodes", "play_steps"] + [f"len_{l}" for l in LENGTHS] + [f"end_{e}" for e in ENDINGS]
+    keys = ["steps", "facing_wall", "facing_wall_alone", "play_at_wall", "episodes", "play_steps"] + [f"len_{l}" for l in LENGTHS] + [f"end_{e}" for e in ENDINGS]
     for fields in lines(run_dir, EPISODES):
         row = table.setdefault(int(fields["policy_version"]) // window, {k: 0 for k in keys + ["longest"]})
         for k in keys:
-            row[k] += int(fields[k])
+            row[k] += int(fields.get(k, 0))  # facing_wall_alone came later
         row["longest"] = max(row["longest"], int(fields["longest"]))
     return table
 
@@ -121,6 +121,8 @@ def summary(run_dir, lo, hi, window=1000):
     for end in ENDINGS:
         out[f"end_{end}"] = tot[f"end_{end}"] / n if n else math.nan
     out["facing_wall"] = tot["facing_wall"] / tot["steps"] if tot.get("steps") else math.nan
+    out["play_at_wall"] = tot["play_at_wall"] / tot["play_steps"] if tot.get("play_at_wall") and tot.get("play_steps") else math.nan
+    out["facing_wall_alone"] = tot["facing_wall_alone"] / tot["steps"] if tot.get("facing_wall_alone") else math.nan
     return out
 
 
@@ -157,18 +159,19 @@ def main():
             print(f"{w * args.window:>6}-{(w + 1) * args.window:<6} | " + " | ".join(cells) + " | " + extra)
     if e:
         print("\nPlay episodes (ended in the window): count, mean and longest length in steps, share by length,")
-        print("share by what ended them, and the share of steps facing a wall < 1 m away")
-        print(f"{'versions':>13} | {'count':>6} {'mean':>6} {'max':>5} | " + " ".join(f"{'len ' + l:>7}" for l in LENGTHS) + " | " + " ".join(f"{e_:>8}" for e_ in ENDINGS) + f" | {'wall':>6}")
+        print("share by what ended them, and the share of steps facing a wall < 1 m away (alone: with no object in view)")
+        print(f"{'versions':>13} | {'count':>6} {'mean':>6} {'max':>5} | " + " ".join(f"{'len ' + l:>7}" for l in LENGTHS) + " | " + " ".join(f"{e_:>8}" for e_ in ENDINGS) + f" | {'wall':>6} {'alone':>6}")
         for w in sorted(e):
             row = e[w]
             n = row["episodes"]
             share = lambda k: cell(100 * row[k] / n if n else math.nan, "6.1f") + "%"
             mean = row["play_steps"] / n if n else math.nan
             wall = 100 * row["facing_wall"] / row["steps"] if row["steps"] else math.nan
+            alone = 100 * row["facing_wall_alone"] / row["steps"] if row["steps"] and row["facing_wall_alone"] else math.nan
             print(
                 f"{w * args.window:>6}-{(w + 1) * args.window:<6} | {n:>6} {cell(mean, '6.1f')} {row['longest']:>5} | "
                 + " ".join(share(f"len_{l}") for l in LENGTHS) + " | " + " ".join(f" {share(f'end_{x}')}" for x in ENDINGS)
-                + f" | {cell(wall, '5.1f')}%"
+                + f" | {cell(wall, '5.1f')}% {cell(alone, '5.1f')}%"
             )
 
 

@@ -23,6 +23,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import decisions  # noqa: E402
 
 WINDOW = 2000
+# Rungs whose change cannot alter a random policy's play (what the walls look like: its actions
+# never depend on the frames) are judged against the twin of the rung they build on.
+TWIN_RUNG = {"R2a": "R1"}
 ATTENTION_RATIO = 3.0
 NAME = re.compile(r"^(?P<rung>.+)-(?P<variant>[A-Z]+-(SP|RP))-s(?P<seed>\d+)$")
 
@@ -105,7 +108,7 @@ def main():
             continue
         twin_share, twin = None, None
         if m["variant"].endswith("-SP"):
-            twin = f"{m['rung']}-{m['variant'][:-3]}-RP-s{m['seed']}"
+            twin = f"{TWIN_RUNG.get(m['rung'], m['rung'])}-{m['variant'][:-3]}-RP-s{m['seed']}"
             if twin in runs and os.path.isdir(os.path.join(root, twin)):
                 twin_share = mean(p for u, _, p in points(os.path.join(root, twin)) if u > 1000)
         f = figures(os.path.join(root, name), run["updates"], twin_share)
@@ -114,7 +117,7 @@ def main():
     if not rows:
         sys.exit(f"ladder.py: no run directories of {args.plan} under {root}")
     head = ["run", "updates", "play, last tenth", "× twin", "attention (updates, min)", "fade", "episode mean len",
-            "ended: scene / airborne / reach / turned / view", "|f| chosen / cand.", "σ view − none", "σ toward − away", "facing wall"]
+            "ended: scene / airborne / reach / turned / view", "|f| chosen / cand.", "σ view − none", "σ toward − away", "facing wall (alone)", "play at a wall"]
     print("| " + " | ".join(head) + " |")
     print("|" + "|".join(" --- " for _ in head) + "|")
     for name, target, f in rows:
@@ -124,7 +127,7 @@ def main():
         cells = [name, f"{f['updates']} of {target}", pct(f["last_tenth"]), num(ratio, ".1f") + "×" if not math.isnan(ratio) else "-",
                  att, num(f["fade"]), num(f["mean_length"], ".1f"), ends,
                  f"{num(f['push_chosen'])} / {num(f['push_candidates'])}", num(f["view_minus_none"]), num(f["view_toward"]),
-                 pct(f["facing_wall"])]
+                 f"{pct(f['facing_wall'])} ({pct(f['facing_wall_alone'])})", pct(f["play_at_wall"])]
         print("| " + " | ".join(cells) + " |")
 
 

@@ -231,7 +231,7 @@ mod tests {
 
     #[test]
     fn the_self_models_preferences_are_read_from_its_candidates() {
-        let cfg = protocol::Config::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/cpu.toml")), &[]).unwrap().playroom;
+        let cfg = protocol::testing::profile("cpu", &[]).playroom;
         // The agent at the origin facing −z, the object 1.5 m ahead: in view and actionable.
         let mut truth = GroundTruth { n_objects: 1, n_in_view: 1, n_actionable: 1, ..Default::default() };
         truth.objects[0].in_view = 1;

@@ -37,6 +37,9 @@ impl Ending {
     const ALL: [Ending; 5] = [Ending::SceneEnd, Ending::Airborne, Ending::OutOfReach, Ending::TurnedAway, Ending::OutOfView];
 }
 
+/// "At a wall": an object's centre nearer a wall than this (36% of the cpu profile's floor).
+const AT_WALL_M: f32 = 0.5;
+
 /// Episode lengths (play states) are counted in these bins: 1, 2–4, 5–9, 10–39, 40 or more.
 const LENGTH_BINS: [u64; 4] = [2, 5, 10, 40];
 
@@ -44,9 +47,15 @@ const LENGTH_BINS: [u64; 4] = [2, 5, 10, 40];
 pub struct Tally {
     pub steps: u64,
     pub facing_wall: u64,
+    /// Steps facing a nearby wall with no object in view: the wall alone is what the agent sees.
+    pub facing_wall_alone: u64,
     pub episodes: u64,
     /// Play states in the episodes that ended.
     pub play_steps: u64,
+    /// Play states (counted as they happen) whose actionable object is within [`AT_WALL_M`] of a
+    /// wall: an object pinned against a wall barely moves whatever the push, so its force cannot be
+    /// read from the frames (the paper's "degeneracy" of inverse dynamics).
+    pub play_at_wall: u64,
     pub longest: u64,
     pub by_length: [u64; 5],
     pub by_ending: [u64; 5],
@@ -65,11 +74,19 @@ impl Episodes {
     /// scene and `after` is the next scene's first frame.
     pub fn step(&mut self, cfg: &PlayroomConfig, before: &GroundTruth, after: &GroundTruth, new_scene: bool) {
         self.tally.steps += 1;
-        self.tally.facing_wall += (wall_ahead(cfg, before) < WALL_NEAR_M) as u64;
+        let facing = wall_ahead(cfg, before) < WALL_NEAR_M;
+        self.tally.facing_wall += facing as u64;
+        self.tally.facing_wall_alone += (facing && before.n_in_view == 0) as u64;
         if !before.is_play_state() {
             return;
         }
         self.current += 1;
+        let half = cfg.room_size / 2.0;
+        let at_wall = (0..before.n_objects as usize).filter(|&i| before.objects[i].actionable == 1).any(|i| {
+            let p = before.objects[i].position;
+            half - p[0].abs().max(p[2].abs()) < AT_WALL_M
+        });
+        self.tally.play_at_wall += at_wall as u64;
         let ending = if new_scene {
             Some(Ending::SceneEnd)
         } else if after.is_play_state() {
@@ -103,7 +120,7 @@ impl Episodes {
         let [l1, l2_4, l5_9, l10_39, l40] = t.by_length;
         let mean = if t.episodes > 0 { t.play_steps as f64 / t.episodes as f64 } else { 0.0 };
         tracing::info!(
-            id, policy_version, steps = t.steps, facing_wall = t.facing_wall, episodes = t.episodes,
+            id, policy_version, steps = t.steps, facing_wall = t.facing_wall, facing_wall_alone = t.facing_wall_alone, play_at_wall = t.play_at_wall, episodes = t.episodes,
             play_steps = t.play_steps, mean_length = (mean * 100.0).round() / 100.0, longest = t.longest,
             len_1 = l1, len_2_4 = l2_4, len_5_9 = l5_9, len_10_39 = l10_39, len_40 = l40,
             end_scene = scene, end_airborne = airborne, end_reach = reach, end_turned = turned, end_view = view,
@@ -153,10 +170,9 @@ pub fn wall_ahead(cfg: &PlayroomConfig, truth: &GroundTruth) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::Config;
 
     fn cfg() -> PlayroomConfig {
-        Config::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/cpu.toml")), &[]).unwrap().playroom
+        protocol::testing::profile("cpu", &[]).playroom
     }
 
     /// The agent at the origin facing −z, one object at (x, y, z) in view, actionable within δ.
@@ -212,6 +228,21 @@ mod tests {
         let t = e.take();
         assert_eq!((t.episodes, t.play_steps, t.steps), (1, 12, 1));
         assert_eq!(t.by_length, [0, 0, 0, 1, 0]);
+    }
+
+    #[test]
+    fn play_with_an_object_at_a_wall_is_counted() {
+        let c = cfg();
+        let half = c.room_size / 2.0;
+        let mut e = Episodes::default();
+        let mut near = truth(&c, 0.0, [0.0, 0.2, -1.0], true);
+        near.agent_position = [0.0, -(half - 1.3)];
+        near.objects[0].position = [0.0, 0.2, -(half - 0.3)];
+        let open = truth(&c, 0.0, [0.0, 0.2, -1.0], true);
+        e.step(&c, &near, &near, false);
+        e.step(&c, &open, &open, false);
+        e.step(&c, &open, &open, false);
+        assert_eq!(e.take().play_at_wall, 1);
     }
 
     #[test]

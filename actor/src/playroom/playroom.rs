@@ -5,7 +5,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Mat4, Vec3};
 use rapier3d::math::Pose;
-use protocol::config::PlayroomConfig;
+use protocol::config::{PlayroomConfig, PushFrame, PushPoint};
 use protocol::wire::ActionLayout;
 use protocol::{GroundTruth, MAX_OBJECTS, ObjectTruth};
 
@@ -76,7 +76,7 @@ impl Playroom {
             return Err(PlayroomError::NoSuchShape(s));
         }
         let meshes: Vec<ShapeMesh> = (0..N_SHAPES).map(ShapeMesh::new).collect();
-        let looks = RoomLooks { room_size: cfg.room_size, wall_height: cfg.wall_height };
+        let looks = RoomLooks { room_size: cfg.room_size, wall_height: cfg.wall_height, wall_texture: cfg.wall_texture };
         let renderer = Renderer::new(cfg.image_width, cfg.image_height, looks, &meshes, cfg.n_objects, cfg.render_backend)?;
         let agent = Agent { x: 0.0, z: 0.0, yaw: 0.0 };
         let pixels = (cfg.image_width * cfg.image_height) as usize;
@@ -169,9 +169,13 @@ impl Playroom {
         for (slot, &object) in slots.iter().enumerate() {
             let push = &a[ActionLayout::slot(slot)];
             let (f, t) = (&push[ActionLayout::FORCE], &push[ActionLayout::TORQUE]);
-            let force = Vec3::new(f[0], f[1], f[2]) * self.cfg.f_max;
-            let torque = Vec3::new(t[0], t[1], t[2]) * self.cfg.tau_max;
-            self.room.set_push(object, force, torque);
+            let force = self.push_axes(Vec3::new(f[0], f[1], f[2])) * self.cfg.f_max;
+            let torque = self.push_axes(Vec3::new(t[0], t[1], t[2])) * self.cfg.tau_max;
+            let at = match self.cfg.push_point {
+                PushPoint::Centre => None,
+                PushPoint::Centroid => self.push_target(object),
+            };
+            self.room.set_push(object, force, torque, at);
         }
         let dt = self.cfg.step_seconds / self.cfg.substeps as f32;
         let speed = a[ActionLayout::FORWARD] * self.cfg.v_max;
@@ -220,6 +224,28 @@ impl Playroom {
             aspect: self.cfg.image_width as f32 / self.cfg.image_height as f32,
             far: 2.0 * self.cfg.room_size,
         }
+    }
+
+    /// A push's (x, y, z) in world axes: as given (`push_frame = "world"`), or read as (right, up,
+    /// ahead) of the agent.
+    fn push_axes(&self, v: Vec3) -> Vec3 {
+        match self.cfg.push_frame {
+            PushFrame::World => v,
+            PushFrame::Agent => {
+                let ahead = self.agent.forward();
+                let right = Vec3::new(-ahead.z, 0.0, ahead.x);
+                right * v.x + Vec3::Y * v.y + ahead * v.z
+            }
+        }
+    }
+
+    /// The point of object `i`'s surface the camera sees at its pixel centroid in the current
+    /// frame (None when it shows no pixel or the ray misses its hull, as it can for a concave view).
+    #[doc(hidden)]
+    pub fn push_target(&self, i: usize) -> Option<Vec3> {
+        let centroid = self.views.get(i).filter(|v| v.pixels > 0)?.centroid;
+        let (origin, dir) = self.camera().ray_through(centroid, self.cfg.image_width, self.cfg.image_height);
+        self.room.surface_point(i, origin, dir)
     }
 
     /// Actionable objects of the current frame in slot order.

@@ -126,13 +126,29 @@ impl Room {
         self.bodies[self.objects[i]].angvel()
     }
 
-    /// Set the force and torque acting on object `i` until the next `clear_forces`.
-    pub fn set_push(&mut self, i: usize, force: Vector, torque: Vector) {
+    /// Set the force and torque acting on object `i` until the next `clear_forces`; the force acts
+    /// at the world point `at` (None: at the centre of mass).
+    pub fn set_push(&mut self, i: usize, force: Vector, torque: Vector, at: Option<Vector>) {
         let body = &mut self.bodies[self.objects[i]];
         body.reset_forces(false);
         body.reset_torques(false);
-        body.add_force(force, true);
+        match at {
+            Some(point) => body.add_force_at_point(force, point, true),
+            None => body.add_force(force, true),
+        }
         body.add_torque(torque, true);
+    }
+
+    /// Where the ray from `origin` along the unit `dir` first meets object `i`'s surface, if it does.
+    pub fn surface_point(&self, i: usize, origin: Vector, dir: Vector) -> Option<Vector> {
+        let body = &self.bodies[self.objects[i]];
+        let collider = &self.colliders[*body.colliders().first()?];
+        // From the body's pose, not the collider's: rapier moves colliders to a teleported body
+        // only at the next physics step.
+        let pose = *body.position() * collider.position_wrt_parent().copied().unwrap_or_default();
+        let ray = Ray::new(origin, dir);
+        let toi = collider.shape().cast_ray(&pose, &ray, f32::MAX, true)?;
+        Some(origin + dir * toi)
     }
 
     /// Remove all pushes (forces persist in rapier until reset).

@@ -239,8 +239,10 @@ fn same_seed_same_frames_different_seed_different_frames() {
 /// object-id channel) are compared too.
 #[test]
 fn vulkan_and_gl_draw_the_same_frames() {
-    let cfg = |backend: &str| {
-        protocol::testing::profile("cpu", &["playroom.n_objects=2", &format!("playroom.render_backend=\"{backend}\"")]).playroom
+    // Seed 3 with flat walls, seed 4 with textured ones: the shader's two paths for walls.
+    let cfg = |backend: &str, seed: u64| {
+        let texture = format!("playroom.wall_texture={}", if seed == 4 { 0.4 } else { 0.0 });
+        protocol::testing::profile("cpu", &["playroom.n_objects=2", &format!("playroom.render_backend=\"{backend}\""), &texture]).playroom
     };
     let run = |cfg: &PlayroomConfig, seed: u64| {
         let mut p = playroom(cfg, seed, None);
@@ -257,10 +259,9 @@ fn vulkan_and_gl_draw_the_same_frames() {
         }
         (p.adapter_name(), frames)
     };
-    let (vulkan, gl) = (cfg("vulkan"), cfg("gl"));
     for seed in [3, 4] {
-        let (vulkan_adapter, a) = run(&vulkan, seed);
-        let (gl_adapter, b) = run(&gl, seed);
+        let (vulkan_adapter, a) = run(&cfg("vulkan", seed), seed);
+        let (gl_adapter, b) = run(&cfg("gl", seed), seed);
         assert!(vulkan_adapter.ends_with("(Vulkan)") && gl_adapter.ends_with("(Gl)"), "{vulkan_adapter} / {gl_adapter}");
         assert!(a.iter().filter(|(_, t)| t.n_in_view > 0).count() > 40, "seed {seed}: too few frames with an object in view to compare");
         for (i, ((fa, ta), (fb, tb))) in a.iter().zip(&b).enumerate() {
@@ -343,4 +344,74 @@ fn resets_follow_the_scene_length_and_count_scenes() {
     assert_eq!(p.scene_id(), 1);
     p.reset();
     assert_eq!(p.scene_id(), 2);
+}
+
+#[test]
+fn in_the_agents_frame_a_push_ahead_moves_the_object_away_whichever_way_it_faces() {
+    let mut cfg = smoke();
+    cfg.push_frame = protocol::config::PushFrame::Agent;
+    for yaw in [0.0, FRAC_PI_2, 0.75 * PI, -0.4] {
+        let mut p = playroom(&cfg, 2, Some(CUBE));
+        p.place_agent(0.0, 0.0, yaw);
+        p.place_object_ahead(0, 1.0);
+        assert_eq!(p.ground_truth().objects[0].actionable, 1, "yaw {yaw}");
+        p.step(&push(p.action_dim(), 0, [0.0, 0.0, 1.0]));
+        let (_, v, _) = p.object_state(0);
+        let ahead = p.agent().forward();
+        let along = v.x * ahead.x + v.z * ahead.z;
+        let across = v.x * -ahead.z + v.z * ahead.x;
+        assert!(along > 0.5 && along > 5.0 * across.abs(), "yaw {yaw}: velocity {v}, along {along}, across {across}");
+    }
+    // The room's frame (the default) reads the same numbers as +z of the room, whatever the heading.
+    let mut p = playroom(&smoke(), 2, Some(CUBE));
+    p.place_agent(0.0, 0.0, FRAC_PI_2);
+    p.place_object_ahead(0, 1.0);
+    p.step(&push(p.action_dim(), 0, [0.0, 0.0, 1.0]));
+    let (_, v, _) = p.object_state(0);
+    assert!(v.z > 0.5 && v.z > 5.0 * v.x.abs(), "velocity {v}");
+}
+
+#[test]
+fn a_push_at_the_centroid_acts_on_the_seen_surface_and_turns_the_object() {
+    let spin = |point: protocol::config::PushPoint| {
+        let mut cfg = smoke();
+        cfg.push_point = point;
+        let mut p = playroom(&cfg, 2, Some(CUBE));
+        p.place_agent(0.0, 1.0, 0.0);
+        p.place_object_ahead(0, 1.0);
+        let centre = p.object_state(0).0.translation;
+        let eye = Vec3::new(0.0, cfg.agent_radius, 1.0);
+        let seen = p.push_target(0).expect("the ray through the centroid meets the cube");
+        assert!(seen.distance(eye) < centre.distance(eye), "{seen} is nearer the eye than the centre {centre}");
+        // A sideways push: at the centre it only slides the cube; above and before the centre it
+        // also turns it.
+        p.step(&push(p.action_dim(), 0, [0.3, 0.0, 0.0]));
+        p.object_state(0).2.length()
+    };
+    let (at_centre, at_centroid) = (spin(protocol::config::PushPoint::Centre), spin(protocol::config::PushPoint::Centroid));
+    assert!(at_centre < 0.05, "a push at the centre of mass turns the cube at {at_centre} rad/s");
+    assert!(at_centroid > 0.2, "a push at the seen surface turns the cube at only {at_centroid} rad/s");
+}
+
+/// Textured walls are there so that the agent's own motion shows when it faces a wall: one step's
+/// full turn 0.6 m from a wall changes almost nothing on a flat wall and much of a textured one.
+#[test]
+fn a_turn_facing_a_textured_wall_shows_in_the_frame() {
+    let changed = |texture: f32| {
+        let cfg = protocol::testing::profile("cpu", &[&format!("playroom.wall_texture={texture}")]).playroom;
+        let mut p = playroom(&cfg, 1, Some(CUBE));
+        park(&mut p, 0, 1.5, 1.5);
+        let z = -(cfg.room_size / 2.0 - 0.6);
+        p.place_agent(0.0, z, 0.0);
+        let before = p.frame().to_vec();
+        p.place_agent(0.0, z, (cfg.omega_max_deg * cfg.step_seconds).to_radians());
+        // The top 40% of the rows: wall only (the camera's pitch puts the floor lower down).
+        let rows = (cfg.image_height as usize * 2) / 5;
+        let n = rows * cfg.image_width as usize;
+        let differing = before[..3 * n].chunks(3).zip(p.frame()[..3 * n].chunks(3)).filter(|(a, b)| a != b).count();
+        differing as f64 / n as f64
+    };
+    let (flat, textured) = (changed(0.0), changed(0.4));
+    assert!(flat < 0.05, "a turn changed {:.1}% of a flat wall's pixels", 100.0 * flat);
+    assert!(textured > 0.15, "a turn changed only {:.1}% of a textured wall's pixels", 100.0 * textured);
 }

@@ -33,4 +33,15 @@ impl Camera {
         let proj = perspective(self.fov_y_deg.to_radians(), self.aspect, NEAR, self.far);
         proj * view
     }
+
+    /// The ray through the centre of pixel (x right, y down from the top-left corner) of a
+    /// `width`×`height` frame: its origin on the near plane and its unit direction.
+    pub fn ray_through(&self, pixel: [f32; 2], width: u32, height: u32) -> (Vec3, Vec3) {
+        let ndc_x = (pixel[0] + 0.5) / width as f32 * 2.0 - 1.0;
+        let ndc_y = 1.0 - (pixel[1] + 0.5) / height as f32 * 2.0;
+        let inverse = self.view_proj().inverse();
+        let near = inverse.project_point3(Vec3::new(ndc_x, ndc_y, 0.0));
+        let far = inverse.project_point3(Vec3::new(ndc_x, ndc_y, 1.0));
+        (near, (far - near).normalize())
+    }
 }

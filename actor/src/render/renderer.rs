@@ -46,6 +46,8 @@ struct Instance {
 struct CameraUniform {
     view_proj: [[f32; 4]; 4],
     light: [f32; 4],
+    /// x: the walls' brick length, metres (0: flat walls); y, z, w unused.
+    looks: [f32; 4],
 }
 
 /// The room's looks, for building its mesh.
@@ -53,6 +55,8 @@ struct CameraUniform {
 pub struct RoomLooks {
     pub room_size: f32,
     pub wall_height: f32,
+    /// Brick length of the walls' texture, metres; 0 draws each wall one flat colour.
+    pub wall_texture: f32,
 }
 
 /// One object to draw: its shape id, its pose as a rigid transform, and its id in the alpha channel
@@ -77,6 +81,7 @@ pub struct Renderer {
     vertices: wgpu::Buffer,
     instances: wgpu::Buffer,
     max_objects: usize,
+    wall_texture: f32,
     camera: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     room: Range<u32>,
@@ -188,6 +193,7 @@ impl Renderer {
             vertices,
             instances,
             max_objects,
+            wall_texture: looks.wall_texture,
             camera,
             bind_group,
             room,
@@ -209,7 +215,11 @@ impl Renderer {
     pub fn render(&mut self, view_proj: Mat4, objects: &[DrawObject]) -> &[u8] {
         assert!(objects.len() <= self.max_objects, "more objects than the renderer was built for");
         let light = Vec3::new(0.3, 1.0, 0.5).normalize();
-        let uniform = CameraUniform { view_proj: view_proj.to_cols_array_2d(), light: [light.x, light.y, light.z, CHECKER] };
+        let uniform = CameraUniform {
+            view_proj: view_proj.to_cols_array_2d(),
+            light: [light.x, light.y, light.z, CHECKER],
+            looks: [self.wall_texture, 0.0, 0.0, 0.0],
+        };
         self.queue.write_buffer(&self.camera, 0, bytemuck::bytes_of(&uniform));
         let mut instances = Vec::with_capacity(objects.len() + 1);
         instances.push(Instance { model: Mat4::IDENTITY.to_cols_array_2d(), object_id: 0 });

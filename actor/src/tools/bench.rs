@@ -218,7 +218,7 @@ fn occupancy(playroom: &mut Playroom, rng: &mut ChaCha8Rng, steps: usize, scenes
     if t.episodes > 0 {
         let share = |e: Ending| 100.0 * t.by_ending[e as usize] as f64 / t.episodes as f64;
         println!(
-            "  play episodes: {}, mean length {:.2} steps, longest {}; ended by scene end {:.1}%, object thrown up {:.1}%, out of reach {:.1}%, agent turned away {:.1}%, out of view {:.1}%; facing a wall < 1 m {:.1}% of steps",
+            "  play episodes: {}, mean length {:.2} steps, longest {}; ended by scene end {:.1}%, object thrown up {:.1}%, out of reach {:.1}%, agent turned away {:.1}%, out of view {:.1}%; the object within 0.5 m of a wall in {:.1}% of play steps; facing a wall < 1 m {:.1}% of steps ({:.1}% with no object in view)",
             t.episodes,
             t.play_steps as f64 / t.episodes as f64,
             t.longest,
@@ -227,7 +227,9 @@ fn occupancy(playroom: &mut Playroom, rng: &mut ChaCha8Rng, steps: usize, scenes
             share(Ending::OutOfReach),
             share(Ending::TurnedAway),
             share(Ending::OutOfView),
-            100.0 * t.facing_wall as f64 / t.steps as f64
+            100.0 * t.play_at_wall as f64 / t.play_steps.max(1) as f64,
+            100.0 * t.facing_wall as f64 / t.steps as f64,
+            100.0 * t.facing_wall_alone as f64 / t.steps as f64
         );
     }
     (in_view as f64 / steps as f64, play as f64 / steps as f64)

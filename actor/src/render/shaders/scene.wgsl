@@ -5,6 +5,8 @@ struct Camera {
     view_proj: mat4x4<f32>,
     // xyz: unit direction towards the light; w: checker tile size, metres.
     light: vec4<f32>,
+    // x: brick length of the walls, metres (0: flat walls).
+    looks: vec4<f32>,
 };
 @group(0) @binding(0) var<uniform> camera: Camera;
 
@@ -50,12 +52,30 @@ fn base_colour(material: u32, world: vec3<f32>) -> vec3<f32> {
             if parity == 0 { return vec3<f32>(0.82, 0.78, 0.70); }
             return vec3<f32>(0.45, 0.42, 0.38);
         }
-        case 1u: { return vec3<f32>(0.85, 0.25, 0.20); }   // red
-        case 2u: { return vec3<f32>(0.25, 0.70, 0.30); }   // green
-        case 3u: { return vec3<f32>(0.90, 0.80, 0.25); }   // yellow
-        case 4u: { return vec3<f32>(0.85, 0.85, 0.85); }   // white
+        case 1u: { return vec3<f32>(0.85, 0.25, 0.20) * bricks(world.z, world.y); }   // red
+        case 2u: { return vec3<f32>(0.25, 0.70, 0.30) * bricks(world.z, world.y); }   // green
+        case 3u: { return vec3<f32>(0.90, 0.80, 0.25) * bricks(world.x, world.y); }   // yellow
+        case 4u: { return vec3<f32>(0.85, 0.85, 0.85) * bricks(world.x, world.y); }   // white
         default: { return vec3<f32>(0.15, 0.35, 0.95); }   // object blue
     }
+}
+
+// A wall's brightness at (u along the wall, v up): 1 for flat walls; with a brick length, bricks
+// of half that height in rows offset by half a brick, each its own shade, with dark joints, so the
+// view of a wall moves visibly when the agent does, even close up.
+fn bricks(u: f32, v: f32) -> f32 {
+    let len = camera.looks.x;
+    if len <= 0.0 { return 1.0; }
+    let row = floor(v / (0.5 * len));
+    let along = u / len + 0.5 * (row - 2.0 * floor(0.5 * row));
+    let brick = floor(along);
+    let fu = along - brick;
+    let fv = v / (0.5 * len) - row;
+    if fu < 0.06 || fv < 0.12 { return 0.45; }
+    // An integer hash of the brick's (column, row): shades 0.7 to 1.0.
+    var h = bitcast<u32>(i32(brick)) * 73856093u ^ bitcast<u32>(i32(row)) * 19349663u;
+    h = (h ^ (h >> 13u)) * 1274126177u;
+    return 0.7 + 0.3 * f32(h >> 24u) / 255.0;
 }
 
 @fragment

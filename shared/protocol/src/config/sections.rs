@@ -75,6 +75,10 @@ pub struct PlayroomConfig {
     pub room_size: f32,
     /// Wall height in metres (ours: tall enough to fill the top of the view near a wall).
     pub wall_height: f32,
+    /// Brick length of the walls' texture in metres; 0 (the default, ours) draws each wall one flat
+    /// colour, where turning close to a wall changes almost nothing in the frame. The authors'
+    /// scenes drew random materials on their walls.
+    pub wall_texture: f32,
     /// Objects in the room, and object slots in the action (1 or 2).
     pub n_objects: usize,
     /// Rendered frame height and width in pixels (paper code: 128×170).
@@ -94,6 +98,12 @@ pub struct PlayroomConfig {
     pub f_max: f32,
     /// Full-scale torque per axis on an object, newton-metres (ours: a visible spin in one step).
     pub tau_max: f32,
+    /// Whose axes a push's (f_x, f_y, f_z) and (τ_x, τ_y, τ_z) are along: the room's (ours, the
+    /// default) or the agent's, as the authors' code sends them (`use_absolute_coordinates: False`).
+    pub push_frame: PushFrame,
+    /// Where a push's force acts on the object: its centre of mass (ours, the default) or the point
+    /// of its surface seen at its pixel centroid, as in the authors' code.
+    pub push_point: PushPoint,
     /// Interaction distance δ in metres: objects farther away are never actionable (paper: 2).
     pub delta: f32,
     /// Visible pixels an object needs to count as in view (ours).
@@ -131,6 +141,7 @@ impl Default for PlayroomConfig {
         PlayroomConfig {
             room_size: 10.0,
             wall_height: 3.0,
+            wall_texture: 0.0,
             n_objects: 1,
             image_height: 128,
             image_width: 170,
@@ -141,6 +152,8 @@ impl Default for PlayroomConfig {
             omega_max_deg: 180.0,
             f_max: 30.0,
             tau_max: 1.0,
+            push_frame: PushFrame::World,
+            push_point: PushPoint::Centre,
             delta: 2.0,
             min_visible_pixels: 4,
             step_seconds: 0.1,
@@ -154,6 +167,29 @@ impl Default for PlayroomConfig {
             render_backend: RenderBackend::Vulkan,
         }
     }
+}
+
+/// The axes of a push (`playroom.push_frame`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PushFrame {
+    /// x, y, z of the room: the same push means the same whichever way the agent faces.
+    #[default]
+    World,
+    /// x to the agent's right, y up, z along its heading (away from the agent).
+    Agent,
+}
+
+/// Where a push's force acts (`playroom.push_point`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PushPoint {
+    /// The centre of mass: a force only translates, a torque only turns.
+    #[default]
+    Centre,
+    /// The surface point the camera sees at the object's pixel centroid (the centre of mass when
+    /// that ray misses the object): a force off the centre also turns it.
+    Centroid,
 }
 
 /// The distribution of fresh conv weights.

@@ -64,6 +64,8 @@ fn playroom(c: &Config) -> Check {
     positive(p.v_max.into(), "playroom.v_max")?;
     positive(p.omega_max_deg.into(), "playroom.omega_max_deg")?;
     positive(p.f_max.into(), "playroom.f_max")?;
+    let w = p.wall_texture;
+    rule(w.is_finite() && w >= 0.0, "playroom.wall_texture", || format!("must be 0 (flat walls) or a brick length in metres, got {w}"))?;
     positive(p.tau_max.into(), "playroom.tau_max")?;
     positive(p.delta.into(), "playroom.delta")?;
     at_least(p.min_visible_pixels.into(), 1, "playroom.min_visible_pixels")?;
@@ -143,6 +145,7 @@ fn training(c: &Config) -> Check {
         format!("must exceed the slice window policy.horizon + 2 = {window}, got {}", t.history_len)
     })?;
     positive(t.learning_rate, "training.learning_rate")?;
+
     positive(t.grad_clip, "training.grad_clip")?;
     at_least(t.checkpoint_every, 1, "training.checkpoint_every")?;
     at_least(t.broadcast_every, 1, "training.broadcast_every")?;
