@@ -26,6 +26,8 @@ pub struct Adam {
     /// Each gradient element is clamped to ±grad_clip before the update (authors' code).
     pub grad_clip: f64,
     groups: Vec<(&'static str, Vec<Slot>)>,
+    /// Groups with a learning rate of their own (the rest use `learning_rate`).
+    group_rates: HashMap<&'static str, f64>,
     step: i64,
 }
 
@@ -48,7 +50,13 @@ impl Adam {
                 (group, slots)
             })
             .collect();
-        Adam { learning_rate, beta1: 0.9, beta2: 0.999, eps: 1e-8, grad_clip, groups, step: 0 }
+        Adam { learning_rate, beta1: 0.9, beta2: 0.999, eps: 1e-8, grad_clip, groups, group_rates: HashMap::new(), step: 0 }
+    }
+
+    /// Give the parameter group `group` its own learning rate.
+    pub fn with_group_rate(mut self, group: &'static str, learning_rate: f64) -> Adam {
+        self.group_rates.insert(group, learning_rate);
+        self
     }
 
     /// Updates taken so far.
@@ -72,22 +80,25 @@ impl Adam {
         self.step += 1;
         let t = self.step as i32;
         let (b1, b2) = (self.beta1, self.beta2);
-        let step_size = self.learning_rate / (1.0 - b1.powi(t));
+        let bc1 = 1.0 - b1.powi(t);
         let inv_sqrt_bc2 = 1.0 / (1.0 - b2.powi(t)).sqrt();
         let clip = self.grad_clip;
         tch::no_grad(|| {
-            for slot in self.groups.iter_mut().flat_map(|(_, s)| s.iter_mut()) {
-                let mut g = slot.param.grad();
-                if !g.defined() {
-                    continue;
+            for (group, slots) in self.groups.iter_mut() {
+                let step_size = self.group_rates.get(group).copied().unwrap_or(self.learning_rate) / bc1;
+                for slot in slots.iter_mut() {
+                    let mut g = slot.param.grad();
+                    if !g.defined() {
+                        continue;
+                    }
+                    let _ = g.clamp_(-clip, clip);
+                    let _ = slot.m.lerp_(&g, 1.0 - b1); // m ← β1·m + (1−β1)·g
+                    let _ = slot.v.lerp_(&g.square(), 1.0 - b2); // v ← β2·v + (1−β2)·g²
+                    // p ← p − lr/bc1 · m / (√v/√bc2 + ε), reusing one buffer.
+                    let mut update = slot.v.sqrt();
+                    let _ = update.g_mul_scalar_(inv_sqrt_bc2).g_add_scalar_(self.eps).reciprocal_().g_mul_(&slot.m).g_mul_scalar_(-step_size);
+                    let _ = slot.param.g_add_(&update);
                 }
-                let _ = g.clamp_(-clip, clip);
-                let _ = slot.m.lerp_(&g, 1.0 - b1); // m ← β1·m + (1−β1)·g
-                let _ = slot.v.lerp_(&g.square(), 1.0 - b2); // v ← β2·v + (1−β2)·g²
-                // p ← p − lr/bc1 · m / (√v/√bc2 + ε), reusing one buffer.
-                let mut update = slot.v.sqrt();
-                let _ = update.g_mul_scalar_(inv_sqrt_bc2).g_add_scalar_(self.eps).reciprocal_().g_mul_(&slot.m).g_mul_scalar_(-step_size);
-                let _ = slot.param.g_add_(&update);
             }
         });
     }

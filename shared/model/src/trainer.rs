@@ -101,11 +101,15 @@ impl std::fmt::Debug for Trainer {
 }
 
 impl Trainer {
-    /// Fresh models and Adam (`training.learning_rate`, `training.grad_clip`); the frozen IDRW
+    /// Fresh models and Adam (`training.learning_rate`, `training.self_model_learning_rate` for the
+    /// self-model, `training.grad_clip`); the frozen IDRW
     /// encoder gets no optimiser.
     pub fn new(config: &Config, device: Device) -> Trainer {
         let models = Models::new(config, device);
-        let optimiser = Adam::new(models.param_groups(), config.training.learning_rate, config.training.grad_clip);
+        let mut optimiser = Adam::new(models.param_groups(), config.training.learning_rate, config.training.grad_clip);
+        if let Some(lr) = config.training.self_model_learning_rate {
+            optimiser = optimiser.with_group_rate("sm", lr);
+        }
         Trainer { models, optimiser }
     }
 

@@ -72,6 +72,33 @@ fn frozen_encoder_stays_bit_identical_while_its_heads_learn() {
     }
 }
 
+/// `training.self_model_learning_rate` moves the self-model at its own rate and leaves the world
+/// model's at `learning_rate`: Adam's first steps move each parameter by about its group's rate.
+#[test]
+fn the_self_model_can_learn_at_a_rate_of_its_own() {
+    let _rng = super::rng_lock();
+    let moved = |sm_rate: Option<f64>| {
+        tch::manual_seed(6);
+        let mut config = smoke(Variant::IdSp);
+        config.training.learning_rate = 1e-3;
+        config.training.self_model_learning_rate = sm_rate;
+        let mut trainer = Trainer::new(&config, Device::Cpu);
+        let (sm, wm) = (snapshot(&trainer.models, "sm."), snapshot(&trainer.models, "wm.id."));
+        trainer.train_step(&random_batch(&config, 4)).unwrap();
+        let largest = |before: &[(String, Tensor)], prefix: &str| {
+            let after = snapshot(&trainer.models, prefix);
+            before.iter().zip(&after).map(|((_, x), (_, y))| (y - x).abs().max().double_value(&[])).fold(0.0, f64::max)
+        };
+        (largest(&sm, "sm."), largest(&wm, "wm.id."))
+    };
+    let (sm_same, wm_same) = moved(None);
+    let (sm_slow, wm_slow) = moved(Some(1e-5));
+    // Adam's first step moves a parameter by lr · g/|g| (clipped): at most lr, and lr for most.
+    assert!((5e-4..=1.01e-3).contains(&sm_same), "self-model moved {sm_same} at the shared rate");
+    assert!((5e-6..=1.01e-5).contains(&sm_slow), "self-model moved {sm_slow} at its own rate 1e-5");
+    assert_eq!(wm_same, wm_slow, "the world model's rate is not the self-model's");
+}
+
 #[test]
 fn training_on_a_fixed_batch_reduces_every_loss() {
     let _rng = super::rng_lock();

@@ -337,6 +337,10 @@ pub struct TrainingConfig {
     pub history_len: usize,
     /// Adam learning rate (paper: 1e-4).
     pub learning_rate: f64,
+    /// The self-model's own Adam learning rate (unset: `learning_rate`, as in the paper, which
+    /// gives one rate for everything). A step size that moves the self-model faster than the
+    /// losses it predicts change is one candidate cause of play that comes and goes.
+    pub self_model_learning_rate: Option<f64>,
     /// Element-wise gradient clip (authors' code: ±1).
     pub grad_clip: f64,
     /// Updates between atomic checkpoints (ours).
@@ -377,6 +381,7 @@ impl Default for TrainingConfig {
             gather_per_batch: 3,
             history_len: 250,
             learning_rate: 1e-4,
+            self_model_learning_rate: None,
             grad_clip: 1.0,
             checkpoint_every: 1000,
             checkpoint_seconds: 60,

@@ -145,7 +145,9 @@ fn training(c: &Config) -> Check {
         format!("must exceed the slice window policy.horizon + 2 = {window}, got {}", t.history_len)
     })?;
     positive(t.learning_rate, "training.learning_rate")?;
-
+    if let Some(lr) = t.self_model_learning_rate {
+        positive(lr, "training.self_model_learning_rate")?;
+    }
     positive(t.grad_clip, "training.grad_clip")?;
     at_least(t.checkpoint_every, 1, "training.checkpoint_every")?;
     at_least(t.broadcast_every, 1, "training.broadcast_every")?;
