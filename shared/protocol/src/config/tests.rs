@@ -73,6 +73,20 @@ fn unknown_render_backend_is_refused_by_name() {
 }
 
 #[test]
+fn the_room_as_the_authors_built_it_is_a_setting_and_bad_values_are_named() {
+    let c = load(&profile("cpu"), &["playroom.push_frame=\"agent\"", "playroom.push_point=\"centroid\"", "playroom.wall_texture=0.4"]).unwrap();
+    assert_eq!((c.playroom.push_frame, c.playroom.push_point, c.playroom.wall_texture), (PushFrame::Agent, PushPoint::Centroid, 0.4));
+    let d = load(&profile("cpu"), &[]).unwrap();
+    assert_eq!((d.playroom.push_frame, d.playroom.push_point, d.playroom.wall_texture), (PushFrame::World, PushPoint::Centre, 0.0));
+    let msg = error("", &["playroom.push_frame=\"object\""]);
+    assert!(msg.contains("push_frame") && msg.contains("object"), "{msg}");
+    let msg = error("", &["playroom.wall_texture=-1"]);
+    assert!(msg.contains("playroom.wall_texture"), "{msg}");
+    let msg = error("", &["training.self_model_learning_rate=0"]);
+    assert!(msg.contains("training.self_model_learning_rate"), "{msg}");
+}
+
+#[test]
 fn overrides_apply_in_order_and_parse_toml_values() {
     let c = load(
         &profile("cpu"),
