@@ -4,8 +4,8 @@
 For every run named `<rung>-<variant>-s<seed>` in the plan, from its metrics.csv and its actors'
 logs: updates done; the play share over the last tenth of its target; for a curious run, that
 share over its twin's, the time to attention (the end of the first 2,000-update window whose play
-share is at least 3x the twin's mean share) and the fade (the lowest 2,000-update window after
-attention over the mean share after attention: "no fade" is >= 0.5); and, over the last tenth,
+share is at least 3x the twin's mean share) and the fade (the lowest 2,000-update window wholly
+after attention over the mean share after attention: "no fade" is >= 0.5); and, over the last tenth,
 the instruments of scripts/decisions.py (episode length and endings, pushes, σ gaps, walls).
 
 Usage: scripts/ladder.py [--plan results/cpu/ladder.toml] [--markdown]
@@ -77,9 +77,12 @@ def figures(run_dir, target, twin_share):
         first = next((w for w in ws if w[2] >= ATTENTION_RATIO * twin_share), None)
         if first:
             f["attention"] = (first[0], first[1])
-            after = [w[2] for w in ws if w[0] >= first[0]]
-            level = mean(p for u, _, p in pts if u > first[0] - WINDOW)
-            f["fade"] = min(after) / level if level > 0 else math.nan
+            # Windows that lie wholly after attention, against the mean share after it: the window
+            # that crossed the threshold is at ~3x the twin by construction and says nothing of
+            # whether play holds.
+            after = [w[2] for w in ws if w[0] - WINDOW >= first[0]]
+            level = mean(p for u, _, p in pts if u > first[0])
+            f["fade"] = min(after) / level if after and level > 0 else math.nan
     lo = int(0.9 * target)
     f.update(decisions.summary(run_dir, lo, target + 1))
     return f
