@@ -245,21 +245,29 @@ impl Steps {
     /// earlier run of the plan (the plan check says so), so it is trained by now; its losses.csv
     /// and calibration.json are committed with it, so a resume on another machine gets the same C.
     fn calibrated_c(&self, plan: &LoadedPlan, from: &CFrom) -> Result<f64> {
+        use crate::evaluation::calibrate::{proposed_c, proposed_relative_c};
         let twin = plan.run(&from.run).expect("the plan check found the twin");
         let dir = plan.run_dir(twin);
         anyhow::ensure!(RunState::read(plan, twin).trained(), "c_from: `{}` is not trained yet", from.run);
-        let current = crate::evaluation::calibrate::proposed_c(&dir).ok().filter(|(v, _)| *v == from.min_policy_version);
+        let read = |dir: &Path| match from.relative {
+            Some(_) => proposed_relative_c(dir).map(|(v, c)| (v, Some(c))),
+            None => proposed_c(dir),
+        };
+        let current = read(&dir).ok().filter(|(v, _)| *v == from.min_policy_version);
         let (_, c) = match current {
             Some(found) => found,
             None => {
                 println!("==> calibrating C from {} (losses from policy_version {})", from.run, from.min_policy_version);
                 let mut cmd = Command::new(&self.exe);
                 cmd.arg("calibrate").arg("--run-dir").arg(&dir).arg("--min-policy-version").arg(from.min_policy_version.to_string());
+                if let Some(width) = from.relative {
+                    cmd.arg("--relative").arg(width.to_string());
+                }
                 self.wait(spawn(cmd).context("starting `learner calibrate`")?, "calibrate")?;
                 if self.should_stop() {
                     bail!("interrupted during `learner calibrate`; run the campaign again to redo it");
                 }
-                crate::evaluation::calibrate::proposed_c(&dir)?
+                read(&dir)?
             }
         };
         c.with_context(|| {

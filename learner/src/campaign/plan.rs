@@ -21,6 +21,8 @@
 //! seed = 0
 //! updates = 15000
 //! c_from = { run = "LF-SP-random-twin", min_policy_version = 1000 }
+//! # or, C in batch medians: set = ["policy.loss_scale=\"batch_median\""] and
+//! # c_from = { run = "LF-SP-random-twin", min_policy_version = 1000, relative = 80 }
 //!
 //! [[run]]                          # an earlier run trained on, in a directory of its own
 //! name = "ID-SP-s0-40k"
@@ -93,6 +95,11 @@ pub struct CFrom {
     /// Losses acted with weights older than this are left out (`learner calibrate
     /// --min-policy-version`: the rule reads a model "after its first 10–30k steps").
     pub min_policy_version: u64,
+    /// For a run with `policy.loss_scale = "batch_median"`: calibrate on each loss over the median
+    /// of its window of this many updates (`learner calibrate --relative`), and where ego-motion
+    /// and play losses overlap, take C above all but 5% of the ego-motion losses.
+    #[serde(default)]
+    pub relative: Option<u64>,
 }
 
 fn yes() -> bool {
@@ -177,6 +184,16 @@ impl LoadedPlan {
             // A c_from run is checked with the profile's C; it trains with the calibrated one.
             let config = Config::load(&plan.config, &plan.sets_for(run))
                 .map_err(|source| PlanError::Config { path: path.into(), run: run.name.clone(), source })?;
+            if let Some(from) = &run.c_from {
+                let batch_median = config.policy.loss_scale == protocol::config::LossScale::BatchMedian;
+                if from.relative.is_some() != batch_median {
+                    return Err(refuse(if batch_median {
+                        "c_from: this run measures C in batch medians (policy.loss_scale), so calibrate it that way: add `relative = <updates>`".into()
+                    } else {
+                        "c_from: `relative` calibrates C in batch medians; set policy.loss_scale=\"batch_median\" for this run too".into()
+                    }));
+                }
+            }
             configs.push(config);
         }
         Ok(LoadedPlan { path: path.into(), plan, configs })
@@ -261,6 +278,12 @@ mod tests {
         let from = plan.plan.runs[1].c_from.as_ref().unwrap();
         assert_eq!((from.run.as_str(), from.min_policy_version), ("twin", 2));
         assert!(plan.run("twin").is_some_and(|r| r.c_from.is_none()));
+        assert_eq!(from.relative, None);
+        // C in batch medians, calibrated on losses over their window's median.
+        let body = format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 2, relative = 80 }}\nset = [\"policy.loss_scale=\\\"batch_median\\\"\"]\n");
+        let (_dir, path) = write_plan(&body);
+        let plan = LoadedPlan::load(&path).unwrap();
+        assert_eq!(plan.plan.runs[1].c_from.as_ref().unwrap().relative, Some(80));
     }
 
     const LONG: &str = "[[run]]\nname = \"long\"\nvariant = \"ID-SP\"\nseed = 1\nupdates = 40\ncontinues = \"ID-SP-s1\"\ntable = false\n";
@@ -292,6 +315,8 @@ mod tests {
             (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n") as &str, "does not record its losses"),
             (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_bins=[0.5]\"]\n") as &str, "C comes from c_from"),
             (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\" }}\n") as &str, "min_policy_version"),
+            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0, relative = 80 }}\n") as &str, "set policy.loss_scale"),
+            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_scale=\\\"batch_median\\\"\"]\n") as &str, "add `relative"),
             (&format!("{RUN}continues = \"later\"\n") as &str, "continues: `later` is not an earlier run"),
             (&format!("{RUN}{}", LONG.replace("seed = 1", "seed = 2")) as &str, "keeps its variant and seed"),
             (&format!("{RUN}{}", LONG.replace("updates = 40", "updates = 20")) as &str, "must be more than `ID-SP-s1`'s 20"),

@@ -67,6 +67,12 @@ pub struct CalibrateArgs {
     /// the high bin stay reachable as the world model learns (issue 15, item 6)? 0: off.
     #[arg(long, default_value_t = 0, value_name = "UPDATES")]
     pub windows: u64,
+    /// Calibrate C for `policy.loss_scale = "batch_median"`: each loss over the median of the
+    /// losses in its window of this many updates (about the span a training batch draws from:
+    /// history_len steps per actor, 48 env steps per update, ~80 on the cpu profile). Writes
+    /// calibration-batch-median.json.
+    #[arg(long, value_name = "UPDATES")]
+    pub relative: Option<u64>,
 }
 
 /// Quantiles of one distribution.
@@ -99,6 +105,10 @@ pub struct Proposal {
 pub struct Calibration {
     pub run_dir: PathBuf,
     pub min_policy_version: u64,
+    /// `--relative`: the window (updates) each loss was divided by the median of; losses are then
+    /// in multiples of it, as C is under `policy.loss_scale = "batch_median"`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub relative: Option<u64>,
     pub tail: f64,
     pub ego_motion: Summary,
     pub play: Summary,
@@ -244,6 +254,24 @@ pub fn read_losses(path: &Path, min_policy_version: u64) -> Result<(Vec<f64>, Ve
     Ok(split(&read_records(path, min_policy_version)?))
 }
 
+/// Every loss over the median of all losses in its window of `width` policy_versions (record
+/// order kept): the unit of `policy.loss_scale = "batch_median"`.
+pub fn relative(records: &[Record], width: u64) -> Vec<Record> {
+    let key = |r: &Record| r.policy_version / width.max(1);
+    let mut by_window: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
+    for r in records {
+        by_window.entry(key(r)).or_default().push(r.loss);
+    }
+    let medians: std::collections::BTreeMap<u64, f64> = by_window
+        .into_iter()
+        .map(|(k, mut v)| {
+            v.sort_by(f64::total_cmp);
+            (k, quantile(&v, 0.5))
+        })
+        .collect();
+    records.iter().map(|r| Record { loss: r.loss / medians[&key(r)], ..*r }).collect()
+}
+
 /// Losses of ego-motion steps and of play steps, in record order.
 fn split<'a>(records: impl IntoIterator<Item = &'a Record>) -> (Vec<f64>, Vec<f64>) {
     let (mut ego, mut play) = (Vec::new(), Vec::new());
@@ -302,7 +330,12 @@ pub fn histogram(ego: &[f64], play: &[f64], bins: usize) -> String {
 /// Entry point of `learner calibrate`.
 pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     anyhow::ensure!(args.tail > 0.0 && args.tail < 0.5, "--tail must lie in (0, 0.5)");
-    let records = read_records(&args.run_dir.join(run_dir::LOSSES_CSV), args.min_policy_version)?;
+    anyhow::ensure!(args.relative != Some(0), "--relative must be at least 1 update");
+    let mut records = read_records(&args.run_dir.join(run_dir::LOSSES_CSV), args.min_policy_version)?;
+    if let Some(width) = args.relative {
+        records = relative(&records, width);
+        println!("losses over the median of their {width}-update window (C for policy.loss_scale = \"batch_median\")");
+    }
     let (mut ego, mut play) = split(&records);
     ego.sort_by(f64::total_cmp);
     play.sort_by(f64::total_cmp);
@@ -318,6 +351,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     let calibration = Calibration {
         run_dir: args.run_dir.clone(),
         min_policy_version: args.min_policy_version,
+        relative: args.relative,
         tail: args.tail,
         ego_motion: summary(&ego),
         play: summary(&play),
@@ -340,7 +374,7 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     if !calibration.windows.is_empty() {
         print!("{}", windows_table(&calibration.windows, &bins));
     }
-    let path = args.run_dir.join(run_dir::CALIBRATION_JSON);
+    let path = args.run_dir.join(if args.relative.is_some() { run_dir::CALIBRATION_RELATIVE_JSON } else { run_dir::CALIBRATION_JSON });
     // Atomic: the campaign reads it back (`proposed_c`) to train the next run with.
     protocol::atomic::write(&path, (serde_json::to_string_pretty(&calibration)? + "\n").as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     println!("wrote {}", path.display());
@@ -351,11 +385,25 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
 /// read the losses from; `Ok((_, None))` when the two distributions overlap. Read as loose JSON:
 /// the windows may hold NaN, which serde_json writes as null.
 pub fn proposed_c(run_dir: &Path) -> Result<(u64, Option<f64>)> {
-    let path = run_dir.join(run_dir::CALIBRATION_JSON);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let (from, proposal) = read_proposal(&run_dir.join(run_dir::CALIBRATION_JSON))?;
+    Ok((from, proposal["c1"].as_f64()))
+}
+
+/// The C a relative calibration (`--relative`, in multiples of the window median) proposes: the
+/// rule's midpoint, or where ego-motion and play losses overlap (as a latent-future model's do) the
+/// half of the rule that can hold — above all but `tail` of the ego-motion losses.
+pub fn proposed_relative_c(run_dir: &Path) -> Result<(u64, f64)> {
+    let path = run_dir.join(run_dir::CALIBRATION_RELATIVE_JSON);
+    let (from, proposal) = read_proposal(&path)?;
+    let c = proposal["c1"].as_f64().or(proposal["ego_upper"].as_f64());
+    Ok((from, c.with_context(|| format!("{}: no ego-motion losses to place C above", path.display()))?))
+}
+
+fn read_proposal(path: &Path) -> Result<(u64, serde_json::Value)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     let min_policy_version = json["min_policy_version"].as_u64().with_context(|| format!("{}: no min_policy_version", path.display()))?;
-    Ok((min_policy_version, json["proposal"]["c1"].as_f64()))
+    Ok((min_policy_version, json["proposal"].take()))
 }
 
 #[cfg(test)]
@@ -411,10 +459,27 @@ mod tests {
         // incarnation 8 of actor 0 is a different step.
         assert_eq!(ego, vec![0.1, 0.2]);
         assert_eq!(play, vec![0.9]);
-        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 0 };
+        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 0, relative: None };
         let c = calibrate(&args).unwrap();
         assert_eq!((c.ego_motion.count, c.play.count), (2, 2));
         assert!(dir.path().join(run_dir::CALIBRATION_JSON).exists());
+        // A relative calibration leaves the absolute one (which `c_from` reads) alone.
+        let before = std::fs::read(dir.path().join(run_dir::CALIBRATION_JSON)).unwrap();
+        calibrate(&CalibrateArgs { relative: Some(2), ..args }).unwrap();
+        assert!(dir.path().join(run_dir::CALIBRATION_RELATIVE_JSON).exists());
+        assert_eq!(std::fs::read(dir.path().join(run_dir::CALIBRATION_JSON)).unwrap(), before);
+    }
+
+    #[test]
+    fn relative_losses_are_multiples_of_their_windows_median() {
+        let r = |policy_version, loss, play| Record { policy_version, loss, play };
+        // Window 0-9: median 0.2; window 10-19: the same losses at a tenth of the scale.
+        let records = [r(0, 0.1, false), r(5, 0.2, false), r(9, 0.8, true), r(10, 0.01, false), r(12, 0.02, false), r(19, 0.08, true)];
+        let rel: Vec<f64> = relative(&records, 10).iter().map(|r| r.loss).collect();
+        for (got, want) in rel.iter().zip([0.5, 1.0, 4.0, 0.5, 1.0, 4.0]) {
+            assert!((got - want).abs() < 1e-12, "{rel:?}");
+        }
+        assert_eq!(relative(&records, 10).iter().map(|r| (r.policy_version, r.play)).collect::<Vec<_>>(), records.iter().map(|r| (r.policy_version, r.play)).collect::<Vec<_>>());
     }
 
     #[test]
@@ -443,7 +508,7 @@ mod tests {
         let bins = protocol::testing::smoke(&[]).policy.loss_bins;
         let csv = format!("{}\n0,7,10,1,0.1,0\n1,9,10,1,0.9,1\n0,7,11,12,0.2,0\n", header());
         std::fs::write(dir.path().join(run_dir::LOSSES_CSV), csv).unwrap();
-        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 10 };
+        let args = CalibrateArgs { run_dir: dir.path().to_path_buf(), min_policy_version: 0, tail: 0.05, windows: 10, relative: None };
         let c = calibrate(&args).unwrap();
         assert_eq!(c.windows.iter().map(|w| (w.from, w.ego_count, w.play_count)).collect::<Vec<_>>(), vec![(0, 1, 1), (10, 1, 0)]);
         assert!(c.windows.iter().all(|w| w.ego_above.len() == bins.len()));
@@ -475,9 +540,15 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let csv = format!("{}\n0,7,10,1,0.5,0\n0,7,11,1,0.4,1\n0,7,12,1,0.6,0\n0,7,13,1,0.3,1\n", header());
         std::fs::write(dir.path().join(run_dir::LOSSES_CSV), csv).unwrap();
-        let args = CalibrateArgs { run_dir: dir.path().into(), min_policy_version: 0, tail: 0.05, windows: 0 };
+        let args = CalibrateArgs { run_dir: dir.path().into(), min_policy_version: 0, tail: 0.05, windows: 0, relative: None };
         assert!(calibrate(&args).unwrap().proposal.c1.is_none());
         assert_eq!(proposed_c(dir.path()).unwrap(), (0, None));
         assert!(format!("{:#}", proposed_c(&dir.path().join("nowhere")).unwrap_err()).contains(run_dir::CALIBRATION_JSON));
+        // Relative: overlapping too, so C is placed above 95% of the ego-motion losses (over
+        // their window's median 0.45: 0.5 / 0.45 and 0.6 / 0.45, q95 by interpolation).
+        calibrate(&CalibrateArgs { relative: Some(10), ..args }).unwrap();
+        let (from, c) = proposed_relative_c(dir.path()).unwrap();
+        assert_eq!(from, 0);
+        assert!((c - (0.5 + 0.95 * 0.1) / 0.45).abs() < 1e-9, "{c}");
     }
 }

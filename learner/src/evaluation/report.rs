@@ -63,6 +63,9 @@ pub struct RunFigures {
     /// Time to object attention (see [`attention`]); None if the play share never held 5% over a
     /// 2,000-update window.
     pub attention: Option<attention::Attention>,
+    /// For a self-model run with a random twin of the same seed among the report's runs (see
+    /// [`random_twin`]): attention against the twin's play share, and the fade after it.
+    pub attention_vs_twin: Option<attention::TwinAttention>,
     /// The updates of the validation rows the accuracies average (the last three evaluated).
     pub validated_at: Vec<u64>,
     /// (update, learner minutes, play share) per update, for comparisons at matched updates.
@@ -282,8 +285,31 @@ fn views_section(out: &Path, run_dirs: &[PathBuf]) -> String {
     )
 }
 
+/// The random-policy variant a self-model variant is judged against: the same world model with a
+/// random policy (LF-SP has no LF-RP; its world model trains on what ID-RP's does).
+pub fn random_twin(variant: &str) -> Option<&'static str> {
+    match variant {
+        "ID-SP" | "LF-SP" => Some("ID-RP"),
+        "IDRW-SP" => Some("IDRW-RP"),
+        _ => None,
+    }
+}
+
+/// Fill `attention_vs_twin` of every self-model run whose twin (same seed) is among `runs`.
+fn attend_against_twins(runs: &mut [RunFigures]) {
+    let shares: Vec<Option<f64>> = runs.iter().map(|r| attention::twin_share(&r.play)).collect();
+    for i in 0..runs.len() {
+        let Some(twin) = random_twin(&runs[i].variant) else { continue };
+        let found = runs.iter().zip(&shares).find(|(t, _)| t.variant == twin && t.seed == runs[i].seed);
+        if let Some((_, &Some(share))) = found {
+            runs[i].attention_vs_twin = attention::against_twin(&runs[i].play, share);
+        }
+    }
+}
+
 pub fn report(args: &ReportArgs) -> Result<()> {
-    let runs: Vec<RunFigures> = args.run_dirs.iter().map(|d| run_figures(d, args.minutes)).collect::<Result<_>>()?;
+    let mut runs: Vec<RunFigures> = args.run_dirs.iter().map(|d| run_figures(d, args.minutes)).collect::<Result<_>>()?;
+    attend_against_twins(&mut runs);
     std::fs::create_dir_all(&args.out)?;
     std::fs::write(args.out.join(REPORT_JSON), serde_json::to_string_pretty(&runs)? + "\n")?;
 
@@ -354,13 +380,18 @@ fn run_label(r: &RunFigures) -> String {
 /// One line per run: when it began to attend to objects, and whether it kept on.
 fn attention_section(runs: &[RunFigures]) -> String {
     let mut s = format!(
-        "\nTime to object attention: the end of the first {}-update window whose mean play-state share is at \
-         least {:.0}% (random policy: 0.2–0.6%), learner minutes from the start.\n\n",
+        "\nTime to object attention, learner minutes from the start. Against a fixed share: the end of the first \
+         {}-update window whose mean play-state share is at least {:.0}% (a random policy at the paper's push scale: \
+         0.2–0.6%). Against the random twin (same seed), where there is one: the first such window at {:.0}× the \
+         twin's mean share after its first {} updates, and the fade — the lowest window wholly after attention over \
+         the mean share after it (play holds at ≥ 0.5).\n\n",
         attention::WINDOW,
-        100.0 * attention::THRESHOLD
+        100.0 * attention::THRESHOLD,
+        attention::TWIN_RATIO,
+        attention::TWIN_FROM
     );
     for r in runs {
-        let line = match r.attention {
+        let mut line = match r.attention {
             Some(a) => format!(
                 "{:.1} min, {} updates; {}",
                 a.minutes,
@@ -369,6 +400,10 @@ fn attention_section(runs: &[RunFigures]) -> String {
             ),
             None => format!("not reached in {} updates", r.updates),
         };
+        if let (Some(twin), Some(a)) = (random_twin(&r.variant), r.attention_vs_twin) {
+            let fade = a.fade.map_or("no full window after it".into(), |f| format!("fade {f:.2}"));
+            let _ = write!(line, "; against {twin} seed {} ({:.1}%): {:.1} min, {} updates, {fade}", r.seed, 100.0 * a.twin_share, a.minutes, a.updates);
+        }
         let _ = writeln!(s, "- {} ({}, seed {}): {line}", r.name, r.variant, r.seed);
     }
     s
@@ -388,6 +423,28 @@ mod tests {
         assert_eq!(cells[8], "61.1");
         assert_eq!(cells[9], "42.0");
         assert_eq!(cells[3], "–", "IDRW-RP was not run");
+    }
+
+    #[test]
+    fn a_curious_run_is_timed_against_its_twin_of_the_same_seed_only() {
+        let play = |f: fn(u64) -> f64| attention::points((1..=6000).map(|u| (u, u as f64, Some(f(u)))));
+        let run = |variant: &str, seed, p: Vec<attention::Point>| {
+            RunFigures { variant: variant.into(), seed, updates: 6000, attention: attention::time_to_attention(&p), play: p, ..Default::default() }
+        };
+        let mut runs = vec![
+            run("ID-SP", 0, play(|u| if u > 2000 { 0.6 } else { 0.07 })),
+            run("ID-RP", 0, play(|_| 0.07)),
+            run("ID-SP", 1, play(|_| 0.6)),
+            run("LF-SP", 0, play(|_| 0.1)),
+        ];
+        attend_against_twins(&mut runs);
+        let a = runs[0].attention_vs_twin.expect("ID-SP seed 0 has ID-RP seed 0");
+        assert!((a.twin_share - 0.07).abs() < 1e-12 && a.updates > 2000 && a.updates < 3000, "{a:?}");
+        assert!(runs[0].attention.unwrap().updates <= 2000, "the fixed 5% already counts the twin-level play");
+        assert_eq!(runs[1].attention_vs_twin, None, "a random run has no twin");
+        assert_eq!(runs[2].attention_vs_twin, None, "no ID-RP of seed 1");
+        assert_eq!(runs[3].attention_vs_twin, None, "LF-SP's twin is ID-RP; 10% is under 3x its 7%");
+        assert!(attention_section(&runs).contains("against ID-RP seed 0 (7.0%)"));
     }
 
     #[test]

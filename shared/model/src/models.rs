@@ -8,7 +8,7 @@ use tch::{nn, Device, Kind, Tensor};
 use super::encoder::{Encoder, EncoderOptions};
 use super::self_model::SelfModel;
 use super::world_model::{InverseDynamics, LatentFuture, WorldModel};
-use protocol::config::{Config, Fusion, Variant};
+use protocol::config::{Config, Fusion, LossScale, Variant};
 use crate::weights::{self, WeightsError, WeightsFile};
 
 /// Every number that fixes a tensor's shape; written into weight headers and compared on load.
@@ -106,6 +106,8 @@ pub struct Models {
     pub profile: String,
     pub architecture: Architecture,
     pub loss_bins: Vec<f64>,
+    /// The unit of `loss_bins` (`policy.loss_scale`).
+    pub loss_scale: LossScale,
     pub wm: WorldModel,
     pub sm: SelfModel,
     device: Device,
@@ -164,6 +166,7 @@ impl Models {
             profile: config.profile.clone(),
             architecture: arch,
             loss_bins: config.policy.loss_bins.clone(),
+            loss_scale: config.policy.loss_scale,
             wm: WorldModel { encoder: wm_encoder, id, lf },
             sm,
             device,

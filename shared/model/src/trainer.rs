@@ -8,7 +8,7 @@ use super::optim::{self, Adam};
 use super::self_model::SelfModel;
 use super::targets::thresh_action;
 use super::world_model::{InverseDynamics, LatentFuture};
-use protocol::config::Config;
+use protocol::config::{Config, LossScale};
 use crate::weights::{self, WeightsError, WeightsFile};
 
 /// A batch of history slices at anchors t, on any device.
@@ -74,8 +74,21 @@ impl Models {
         let features = self.sm.features(&zs.select(1, 0), &zs.select(1, 1)); // [B,H]
         let action = batch.actions.to_device(dev).to_kind(Kind::Float).select(1, 1); // [B,A]
         let sm_logits = self.sm.forward(&features, &action); // [B,T,|C|+1]
-        let sm = SelfModel::loss(&sm_logits, &batch.losses.to_device(dev), &self.loss_bins); // [B]
+        let losses = batch.losses.to_device(dev); // [B,T]
+        let sm = SelfModel::loss(&sm_logits, &losses, &self.bins_for(&losses)); // [B]
         BatchLosses { id, lf, sm, id_logits }
+    }
+
+    /// The bin edges C for a batch's recorded losses [B,T]: `loss_bins` as they are, or for
+    /// `batch_median` times the batch's median loss.
+    pub fn bins_for(&self, losses: &Tensor) -> Vec<f64> {
+        match self.loss_scale {
+            LossScale::Absolute => self.loss_bins.clone(),
+            LossScale::BatchMedian => {
+                let median = losses.median().double_value(&[]);
+                self.loss_bins.iter().map(|c| c * median).collect()
+            }
+        }
     }
 }
 

@@ -31,6 +31,9 @@ pub const STATUS_JSON: &str = "status.json";
 pub const VALIDATION_CSV: &str = "validation.csv";
 pub const LOSSES_CSV: &str = "losses.csv";
 pub const CALIBRATION_JSON: &str = "calibration.json";
+/// `learner calibrate --relative`: the same, on losses over their window's median (C for
+/// `policy.loss_scale = "batch_median"`), kept apart so the campaign's `c_from` never reads it.
+pub const CALIBRATION_RELATIVE_JSON: &str = "calibration-batch-median.json";
 pub const PROBE_JSON: &str = "probe.json";
 pub const WEIGHTS_SAFETENSORS: &str = "weights.safetensors";
 pub const PROCESSES_JSON: &str = "processes.json";

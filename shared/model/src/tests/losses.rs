@@ -4,7 +4,7 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke};
-use protocol::config::{Fusion, Variant};
+use protocol::config::{Fusion, LossScale, Variant};
 use crate::encoder::EncoderOptions;
 use crate::{thresh_action, thresh_loss, InverseDynamics, LatentFuture, Models, SelfModel};
 
@@ -34,6 +34,38 @@ fn losses_threshold_strictly_above_each_bin() {
     let l = Tensor::from_slice(&[0.28f32, 0.280_000_1, 0.44, 0.5, 0.0, 0.279_999_9]);
     assert_eq!(i64s(&thresh_loss(&l, &[0.28, 0.44])), [0, 1, 1, 2, 0, 0]);
     assert_eq!(i64s(&thresh_loss(&l, &[])), [0; 6]);
+}
+
+#[test]
+fn batch_median_bins_follow_the_loss_scale() {
+    let _rng = super::rng_lock();
+    tch::manual_seed(3);
+    let mut config = smoke(Variant::LfSp);
+    config.policy.loss_bins = vec![1.5, 3.0];
+    config.policy.loss_scale = LossScale::BatchMedian;
+    let relative = Models::new(&config, Device::Cpu);
+    let l = Tensor::from_slice(&[0.5f32, 0.1, 0.3, 0.2, 0.4]).view([1, 5]);
+    let bins = relative.bins_for(&l);
+    assert!((bins[0] - 0.45).abs() < 1e-6 && (bins[1] - 0.9).abs() < 1e-6, "C × median 0.3: {bins:?}");
+
+    // The same batch with every recorded loss a hundredth: the self-model's targets, and so its
+    // loss, are unchanged with batch_median bins and all "low" with absolute ones.
+    let batch = random_batch(&config, 6);
+    let small = crate::Batch {
+        frames: batch.frames.shallow_clone(),
+        actions: batch.actions.shallow_clone(),
+        masked_actions: batch.masked_actions.shallow_clone(),
+        losses: &batch.losses * 0.01,
+    };
+    let (a, b) = (relative.batch_losses(&batch).sm, relative.batch_losses(&small).sm);
+    assert!(max_abs_diff(&a, &b) < 1e-6, "batch_median: L_Λ changed with the loss scale");
+    config.policy.loss_bins = vec![0.3, 0.45];
+    config.policy.loss_scale = LossScale::Absolute;
+    let absolute = Models::new(&config, Device::Cpu);
+    assert_eq!(absolute.bins_for(&l), vec![0.3, 0.45]);
+    let targets = |batch: &crate::Batch| i64s(&thresh_loss(&batch.losses, &absolute.bins_for(&batch.losses)));
+    assert!(targets(&batch).iter().any(|&c| c > 0), "some of the batch's losses are above 0.3");
+    assert!(targets(&small).iter().all(|&c| c == 0), "a hundredth of them are all below it");
 }
 
 #[test]

@@ -5,6 +5,7 @@
 //! take the paper's values (`Default`), so a profile only has to say where it differs; the shipped
 //! profiles nevertheless spell out the numbers a reader would look for.
 
+mod choices;
 mod overrides;
 mod sections;
 mod validate;
@@ -12,6 +13,7 @@ mod watch;
 
 use std::path::{Path, PathBuf};
 
+pub use choices::*;
 pub use overrides::apply_override;
 pub use sections::*;
 pub use validate::validate;

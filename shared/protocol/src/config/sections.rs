@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::choices::*;
+
 /// The five agents of the paper's Table 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 pub enum Variant {
@@ -169,64 +171,6 @@ impl Default for PlayroomConfig {
     }
 }
 
-/// The axes of a push (`playroom.push_frame`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum PushFrame {
-    /// x, y, z of the room: the same push means the same whichever way the agent faces.
-    #[default]
-    World,
-    /// x to the agent's right, y up, z along its heading (away from the agent).
-    Agent,
-}
-
-/// Where a push's force acts (`playroom.push_point`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum PushPoint {
-    /// The centre of mass: a force only translates, a torque only turns.
-    #[default]
-    Centre,
-    /// The surface point the camera sees at the object's pixel centroid (the centre of mass when
-    /// that ray misses the object): a force off the centre also turns it.
-    Centroid,
-}
-
-/// The distribution of fresh conv weights.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum ConvInit {
-    /// Glorot uniform, the paper's ("Xavier initialisation").
-    #[default]
-    Xavier,
-    /// He uniform for ReLU (fan-in, gain √2).
-    Kaiming,
-}
-
-/// The wgpu backend of the playroom's renderer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum RenderBackend {
-    /// Vulkan: a GPU's driver, or lavapipe on a CPU.
-    #[default]
-    Vulkan,
-    /// OpenGL (ES) through EGL: a GPU's driver, or llvmpipe on a CPU.
-    Gl,
-}
-
-/// Where the ID world model brings its three frames together.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Fusion {
-    /// The paper's: each frame through the encoder alone, the latents concatenated.
-    #[default]
-    Late,
-    /// Ours: o_{t−1}, o_t, o_{t+1} stacked as 9 input channels of one encoder, so the first conv
-    /// layers can compare pixels across frames; single frames (probes, LF latents) enter as a
-    /// still window (the frame three times).
-    Early,
-}
-
 /// Network sizes and the variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -288,6 +232,9 @@ pub struct PolicyConfig {
     pub beta: f64,
     /// Loss-bin thresholds C, strictly increasing (paper 1-object ID-SP: {0.28}).
     pub loss_bins: Vec<f64>,
+    /// The unit of C: `absolute` (the paper's) or `batch_median` (multiples of the batch's median
+    /// recorded loss; for a world model whose loss scale drifts, as LF's does).
+    pub loss_scale: LossScale,
     /// Device for the actor's inference copies: `cpu`, `cuda` or `cuda:N`.
     pub device: String,
     /// libtorch intra-op threads per actor (ours: 1, one core per actor process).
@@ -315,6 +262,7 @@ impl Default for PolicyConfig {
             horizon: 5,
             beta: 1.0,
             loss_bins: vec![0.28],
+            loss_scale: LossScale::Absolute,
             device: "cpu".into(),
             threads: 1,
             nice: 10,

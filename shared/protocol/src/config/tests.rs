@@ -87,6 +87,15 @@ fn the_room_as_the_authors_built_it_is_a_setting_and_bad_values_are_named() {
 }
 
 #[test]
+fn the_unit_of_c_is_the_papers_unless_asked_and_a_bad_one_is_named() {
+    assert_eq!(load(&profile("cpu"), &[]).unwrap().policy.loss_scale, LossScale::Absolute);
+    let c = load(&profile("cpu"), &["policy.loss_scale=\"batch_median\""]).unwrap();
+    assert_eq!(c.policy.loss_scale, LossScale::BatchMedian);
+    let msg = error("", &["policy.loss_scale=\"median\""]);
+    assert!(msg.contains("loss_scale") && msg.contains("median"), "{msg}");
+}
+
+#[test]
 fn overrides_apply_in_order_and_parse_toml_values() {
     let c = load(
         &profile("cpu"),
