@@ -43,7 +43,7 @@ mod weights;
 use credits::Credits;
 use decisions::Decisions;
 use episodes::Episodes;
-use weights::WeightsState;
+use weights::{Offer, WeightsState};
 use preview::Previews;
 
 /// Counters an actor reports with every slice (cumulative since it started).
@@ -307,7 +307,7 @@ impl ActorLoop {
         Ok(true)
     }
 
-    /// Load broadcast weights that move the actor forward (`WeightsState::should_take`). Never
+    /// Load broadcast weights that move the actor forward (`WeightsState::offer`). Never
     /// blocks, and nothing a publisher sends ends the actor: a blob that does not load is refused
     /// (counted, logged) and the actor acts on with the weights it has, which `load_weights` leaves
     /// untouched. Only a failing subscriber port is an error.
@@ -322,12 +322,19 @@ impl ActorLoop {
                 self.refuse_weights(&header, &reason);
                 continue;
             }
-            if !self.weights_state.should_take(&header) {
-                tracing::debug!(
-                    id = self.id, policy_version = header.policy_version, learner_incarnation = header.learner_incarnation,
-                    in_use = self.weights_state.policy_version, "ignoring weights no newer than those in use"
-                );
-                continue;
+            match self.weights_state.offer(&header) {
+                Offer::Take => {}
+                Offer::Ignore => {
+                    tracing::debug!(
+                        id = self.id, policy_version = header.policy_version, learner_incarnation = header.learner_incarnation,
+                        in_use = self.weights_state.policy_version, "ignoring weights no newer than those in use"
+                    );
+                    continue;
+                }
+                Offer::Refuse(reason) => {
+                    self.refuse_weights(&header, &reason);
+                    continue;
+                }
             }
             if let Err(e) = self.models.load_weights(sample.payload()) {
                 self.refuse_weights(&header, &e);
@@ -371,9 +378,10 @@ impl ActorLoop {
         // sample at a time, and holding the last while receiving another ended an actor with
         // ExceedsMaxBorrows (campaign run ID-SP-s1, 2026-12-18) when two notices were waiting.
         while let Some(sample) = self.ports.progress.receive().context("receiving progress")? {
-            let (learner, payload) = (sample.user_header().learner_incarnation, sample.payload().to_vec());
+            let (notice, payload) = (*sample.user_header(), sample.payload().to_vec());
             drop(sample);
-            self.credits.notice(learner, &payload, self.id, self.incarnation, self.stats.contributions);
+            self.weights_state.announce(notice.learner_incarnation, notice.policy_version);
+            self.credits.notice(notice.learner_incarnation, &payload, self.id, self.incarnation, self.stats.contributions);
         }
         Ok(())
     }

@@ -17,8 +17,13 @@ use protocol::Config;
 use tch::{Device, Tensor};
 
 /// Faster than any playroom steps (the bare 64x64 playroom renders ~9k steps/s on one core): the
-/// bound on how fast one actor's env-step counter may grow between two of its slices.
+/// bound on how fast one actor's env-step counter may grow between two of its slices, and on how
+/// far it can be when this learner first hears from it.
 const MAX_ENV_STEPS_PER_S: f64 = 100_000.0;
+
+/// How long an actor may have run before this learner started without a checkpoint saying so: a
+/// learner restarted by the launcher comes back within seconds, while its actors go on stepping.
+const RESTART_GRACE_S: f64 = 600.0;
 
 /// One actor as the learner sees it.
 #[derive(Debug, Default, Clone)]
@@ -36,6 +41,9 @@ struct ActorSlot {
     local: bool,
     /// This incarnation's statistics already counted into `totals`.
     counted: PlayStats,
+    /// The publisher (iceoryx2's unique id; a bridge for remote actors) this incarnation's slices
+    /// come from: one writer per stream.
+    publisher: u128,
 }
 
 /// Refused slices by reason, indexed like [`SliceError::REASONS`].
@@ -85,6 +93,10 @@ pub struct Batcher {
     pub totals: PlayStats,
     /// Policy versions of the slices in the last batch, for the policy-lag metric.
     pub last_versions: Vec<u64>,
+    /// When this learner started, and the run's training seconds before it (from the checkpoint):
+    /// together they bound how many steps an actor first heard from can have taken.
+    started: Instant,
+    run_s_before: f64,
 }
 
 impl Batcher {
@@ -103,7 +115,16 @@ impl Batcher {
             dropped: 0,
             totals: PlayStats::default(),
             last_versions: Vec::new(),
+            started: Instant::now(),
+            run_s_before: 0.0,
         }
+    }
+
+    /// Continue a run: its totals so far, and how long it has trained (`Counters::wall_s`), which
+    /// bounds the counters of an actor that was running before this learner.
+    pub fn resume(&mut self, totals: PlayStats, run_s_before: f64) {
+        self.totals = totals;
+        self.run_s_before = if run_s_before.is_finite() { run_s_before.max(0.0) } else { 0.0 };
     }
 
     /// The actor processes now alive on this machine, as (id, incarnation) from their node names
@@ -115,20 +136,22 @@ impl Batcher {
         }
     }
 
-    /// Check and queue one received slice; a refused slice is counted by reason and dropped.
-    pub fn accept(&mut self, header: &SliceHeader, payload: &[u8]) -> Result<Accepted, SliceError> {
-        let result = self.check_and_queue(header, payload, Instant::now());
+    /// Check and queue one received slice from `publisher` (iceoryx2's unique publisher id); a
+    /// refused slice is counted by reason and dropped.
+    pub fn accept(&mut self, header: &SliceHeader, payload: &[u8], publisher: u128) -> Result<Accepted, SliceError> {
+        let result = self.check_and_queue(header, payload, publisher, Instant::now());
         if let Err(e) = &result {
             self.refused.count(e);
         }
         result
     }
 
-    fn check_and_queue(&mut self, header: &SliceHeader, payload: &[u8], now: Instant) -> Result<Accepted, SliceError> {
+    fn check_and_queue(&mut self, header: &SliceHeader, payload: &[u8], publisher: u128, now: Instant) -> Result<Accepted, SliceError> {
         let slice = HistorySlice::decode(header, payload, &self.layout, self.slots.len())?;
         slice.check_values(&self.limits)?;
         let id = header.actor_id;
         let (takeover, limits) = (self.takeover, self.limits);
+        let run_s = self.run_s_before + now.duration_since(self.started).as_secs_f64();
         // The old incarnation is gone once the dead-node check no longer lists its process, or
         // (a remote actor, or a process that hangs) once it has been silent for `takeover_ms`.
         let old_alive = |slot: &ActorSlot, live: &HashSet<(u32, u64)>| {
@@ -143,6 +166,11 @@ impl Batcher {
             if slot.incarnation != 0 && old_alive(slot, &self.live) {
                 return Err(SliceError::Takeover { actor: id });
             }
+            // However it got here, an actor cannot have stepped more than the run has lasted allows.
+            let allowed = limits.startup_steps as f64 + (run_s + RESTART_GRACE_S) * MAX_ENV_STEPS_PER_S;
+            if header.env_steps as f64 > allowed {
+                return Err(SliceError::Counters { detail: "first heard from after more env steps than the run has lasted" });
+            }
             // A restarted actor: its predecessor's queued slices are still valid training data,
             // but its counters start again. One first seen past its first contribution was running
             // before this learner: its earlier steps were counted by the previous learner (they
@@ -154,12 +182,21 @@ impl Batcher {
                 counted: if header.contribution == 0 { PlayStats::default() } else { stats },
                 ..ActorSlot::default()
             };
-        } else if let Some((last, at)) = slot.last {
+        } else if publisher != slot.publisher {
+            // A second writer in a live actor's stream (it read the incarnation off the service),
+            // or the same actor through a restarted bridge: only once the first has been silent
+            // for takeover_ms does the stream change hands.
+            if slot.last.is_some_and(|(_, at)| now.duration_since(at) < takeover) {
+                return Err(SliceError::Takeover { actor: id });
+            }
+        }
+        if !joined && let Some((last, at)) = slot.last {
             check_progress(&last, header, now.duration_since(at), &limits)?;
         }
         let delta = stats.minus(&slot.counted);
         self.totals.add(&delta);
         slot.counted = stats;
+        slot.publisher = publisher;
         slot.last = Some((*header, now));
         slot.queue.push_back(slice);
         while slot.queue.len() > self.max_queue {
@@ -224,8 +261,18 @@ fn check_progress(last: &SliceHeader, new: &SliceHeader, elapsed: Duration, limi
         return bad("one contribution with two sets of counters");
     }
     let allowed = limits.startup_steps as f64 + elapsed.as_secs_f64() * MAX_ENV_STEPS_PER_S;
-    if (b.env_steps - a.env_steps) as f64 > allowed {
+    let grown = b.minus(&a);
+    if grown.env_steps as f64 > allowed {
         return bad("env steps grew faster than an actor can step");
+    }
+    // Each slice's counts agree with each other, and so must what they add: the run's totals are
+    // sums of these differences, so no stream can take them outside their physical range.
+    if grown.play_steps > grown.env_steps || grown.play2_steps > grown.play_steps {
+        return bad("play steps grew faster than env steps");
+    }
+    // f32 distances summed in f64: exact but for rounding at large sums.
+    if grown.distance_sum > grown.env_steps as f64 * f64::from(limits.distance) * (1.0 + 1e-9) + 1e-6 {
+        return bad("distance sum grew faster than env steps x room diagonal");
     }
     Ok(())
 }

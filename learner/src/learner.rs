@@ -175,7 +175,7 @@ impl Learner {
             validator,
             timer: Timer::default(),
         };
-        learner.batcher.totals = totals;
+        learner.batcher.resume(totals, wall_before);
         Ok(learner)
     }
 
@@ -259,7 +259,7 @@ impl Learner {
     fn receive(&mut self) -> Result<()> {
         while let Some(sample) = self.ports.history.receive().context("receiving slices")? {
             let header = sample.user_header();
-            match self.batcher.accept(header, sample.payload()) {
+            match self.batcher.accept(header, sample.payload(), sample.origin().value()) {
                 Ok(accepted) => {
                     if accepted == Accepted::Joined {
                         tracing::info!(
@@ -348,11 +348,19 @@ impl Learner {
     /// gradient are skipped, so this cannot happen short of a bug; if it does, the learner stops,
     /// and the launcher restarts it from its last checkpoint.
     fn ensure_finite_weights(&self, what: &str) -> Result<()> {
+        let models = &self.state.trainer.models;
         anyhow::ensure!(
-            self.state.trainer.models.all_finite(),
+            models.all_finite(),
             "the weights after update {} are not finite: not {what} them; stopping so the run resumes from its last checkpoint",
             self.policy_version()
         );
+        if let Some(name) = models.beyond_max_weight() {
+            anyhow::bail!(
+                "weight `{name}` after update {} is beyond ±{} (transport.max_weight), which actors refuse: not {what} them; stopping so the run resumes from its last checkpoint",
+                self.policy_version(),
+                models.max_weight
+            );
+        }
         Ok(())
     }
 
@@ -447,6 +455,13 @@ impl Learner {
         // checkpoint would otherwise lose buffered rows that a resume does not write again.
         self.metrics.flush()?;
         self.sync_counters();
+        // The totals only ever grow by checked differences, so this means a bug, not a message:
+        // a resume would load it, so it is never written.
+        let room_diagonal = f64::from(protocol::wire::SliceLimits::new(&self.config).distance);
+        if let Some(why) = self.state.counters.play.impossible(room_diagonal) {
+            tracing::error!(policy_version = self.policy_version(), totals = ?self.state.counters.play, "not writing a checkpoint whose totals are impossible ({why}); the previous one stays");
+            return Ok(());
+        }
         let state = self.state.trainer.state_to_bytes();
         let keep = self.config.training.keep_checkpoints;
         let path = checkpoint::save(&run_dir::checkpoints(&self.run_dir), &self.state.counters, &state, keep)?;

@@ -5,9 +5,11 @@
 //! - `slices`: absurd values, jumping counters, a second incarnation of a live actor, a flood.
 //! - `weights`: bad blobs on the `weights` service, refused by every actor.
 //! - `progress`: a second publisher of credits, whose notices actors meet two at a time.
+//! - `streams`: a counter jump at a stream's start, a second writer in a live actor's stream.
 
 mod progress;
 mod slices;
+mod streams;
 mod weights;
 
 use std::path::Path;

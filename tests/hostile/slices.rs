@@ -18,7 +18,7 @@ const ACTORS: u32 = 4;
 const INCARNATION: u64 = 0x0bad_5eed_0bad_5eed;
 
 /// A slice an honest actor `actor` could send as its contribution `c` (in range, counters agreeing).
-fn plausible(layout: &SliceLayout, actor: u32, c: u64) -> HistorySlice {
+pub(super) fn plausible(layout: &SliceLayout, actor: u32, c: u64) -> HistorySlice {
     let steps = (c + 1) * 3;
     HistorySlice {
         header: SliceHeader { actor_id: actor, incarnation: INCARNATION, contribution: c, env_steps: steps, step: steps - 1, ..layout.header() },
@@ -59,7 +59,7 @@ fn last(run: &std::path::Path, column: &str) -> f64 {
     column_values(run, column).last().copied().unwrap_or(0.0)
 }
 
-fn column_values(run: &std::path::Path, name: &str) -> Vec<f64> {
+pub(super) fn column_values(run: &std::path::Path, name: &str) -> Vec<f64> {
     column(&metrics(run), name)
 }
 

@@ -16,6 +16,8 @@ const ACTORS: u32 = 4;
 const HOSTILE_INCARNATION: u64 = 0x4057_11e0_0bad_b10b;
 /// Far above the learner's, so no blob is ignored as old.
 const VERSION: u64 = 1_000_000;
+/// A version its learner will never reach in a test.
+const FUTURE: u64 = 1_000_000_000;
 
 /// The log line in which actor `k` refused `version`, if any (refusals are logged rate-limited:
 /// the 1st, 2nd, 4th… of each actor).
@@ -113,4 +115,71 @@ fn bad_weight_blobs_are_refused_by_every_actor_and_the_run_goes_on() {
     }
     let left = protocol::transport::leftovers(prefix);
     assert!(left.is_empty(), "iceoryx2 resources of the run remain: {left:?}");
+}
+
+/// A blob from the future under the learner's own incarnation (read off the weights service), and
+/// a finite blob no training produces (every weight 3e38). Before, every actor took the first and
+/// ignored the learner's real broadcasts from then on, with policy lag reading 0; the second made
+/// most slices non-finite. Now both are refused and the actors go on acting with the learner's.
+#[test]
+fn a_blob_from_the_future_or_beyond_any_trained_weight_is_refused_and_actors_follow_the_learner() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let prefix = "it-hostile-future";
+    let launcher = Launched(launch(&run, prefix, &[]));
+    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
+    wait_for(LONG, "the learner and 4 actors", || child_pids(launcher.0.id()).len() == 1 + ACTORS as usize);
+    let pids = child_pids(launcher.0.id());
+
+    let config = run_config(prefix);
+    let transport = Transport::open(&config, "hostile-future").unwrap();
+    // The learner's incarnation and newest version, from the weights service's last sample.
+    let learner_now = || {
+        let subscriber = transport.weights_subscriber().unwrap();
+        let mut found = None;
+        wait_for(LONG, "the learner's broadcast", || {
+            if let Some(sample) = subscriber.receive().unwrap() {
+                found = Some((sample.user_header().learner_incarnation, sample.user_header().policy_version));
+            }
+            found.is_some()
+        });
+        found.unwrap()
+    };
+    let (learner, _) = learner_now();
+    let models = Models::new(&config, Device::Cpu);
+    let intact = models.weights_to_bytes();
+    tch::no_grad(|| {
+        for (_, t) in models.named_variables() {
+            let _ = t.shallow_clone().fill_(3e38);
+        }
+    });
+    let huge = models.weights_to_bytes();
+    let refused_slices = column(&metrics(&run), "slices_refused").last().copied().unwrap();
+    {
+        let publisher = transport.weights_publisher(intact.len()).unwrap();
+        assert_eq!(Transport::publish_weights(&publisher, FUTURE, learner, &intact).unwrap(), ACTORS as usize);
+        wait_for_refusals(&run, FUTURE, "a policy_version its learner has not announced");
+        // Just ahead of the learner, where a real broadcast would be taken.
+        let version = learner_now().1 + 4;
+        assert_eq!(Transport::publish_weights(&publisher, version, learner, &huge).unwrap(), ACTORS as usize);
+        wait_for_refusals(&run, version, "beyond ±1000");
+    }
+    // The slices actors send from now on carry the learner's versions, not the future one.
+    let subscriber = transport.history_subscriber().unwrap();
+    let n = metrics(&run).len();
+    wait_for(LONG, "20 more updates", || metrics(&run).len() >= n + 20);
+    let mut seen = 0;
+    while let Some(sample) = subscriber.receive().unwrap() {
+        let version = sample.user_header().policy_version;
+        assert!(version < FUTURE, "an actor acts with the blob from the future (policy_version {version})");
+        seen += 1;
+    }
+    assert!(seen > 0, "slices were read after the blobs");
+    let rows = metrics(&run);
+    assert_eq!(column(&rows, "slices_refused").last().copied(), Some(refused_slices), "actors sent slices the learner refused");
+    let lag = column(&rows.tail(10), "policy_lag_max");
+    assert!(lag.iter().all(|&l| l <= 5.0), "actors fell behind the learner's weights: {lag:?}");
+    assert_no_crash(&run, ACTORS);
+    assert_eq!(child_pids(launcher.0.id()), pids, "a process of the run died or was restarted");
 }

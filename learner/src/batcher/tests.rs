@@ -36,8 +36,11 @@ fn bytes(s: &HistorySlice) -> Vec<u8> {
     buf
 }
 
+/// The publisher id every test actor sends from (iceoryx2 gives each publisher its own).
+const PUBLISHER: u128 = 7;
+
 fn send(b: &mut Batcher, s: &HistorySlice) -> Result<Accepted, SliceError> {
-    b.accept(&s.header, &bytes(s))
+    b.accept(&s.header, &bytes(s), PUBLISHER)
 }
 
 #[test]
@@ -61,11 +64,11 @@ fn malformed_slices_are_refused_and_counted_by_reason() {
     let good = honest(1, 1, 0);
     let mut h = good.header;
     h.format_version = 99;
-    assert!(b.accept(&h, &bytes(&good)).is_err());
-    assert!(b.accept(&good.header, &bytes(&good)[1..]).is_err());
+    assert!(b.accept(&h, &bytes(&good), PUBLISHER).is_err());
+    assert!(b.accept(&good.header, &bytes(&good)[1..], PUBLISHER).is_err());
     let mut p = bytes(&good);
     p[0..4].copy_from_slice(&f32::NAN.to_ne_bytes());
-    assert!(b.accept(&good.header, &p).is_err());
+    assert!(b.accept(&good.header, &p, PUBLISHER).is_err());
     assert!(send(&mut b, &honest(16, 1, 0)).is_err(), "actor id beyond the 16 slots");
     let [format_version, length, non_finite, actor_id, ..] = b.refused.0;
     assert_eq!((format_version, length, non_finite, actor_id), (1, 1, 1, 1));
@@ -129,14 +132,14 @@ fn a_live_actor_cannot_be_taken_over() {
     let mut b = Batcher::new(&config(&[]));
     let t0 = Instant::now();
     b.set_live_actors([(2, 7)]);
-    b.check_and_queue(&honest(2, 7, 0).header, &bytes(&honest(2, 7, 0)), t0).unwrap();
+    b.check_and_queue(&honest(2, 7, 0).header, &bytes(&honest(2, 7, 0)), PUBLISHER, t0).unwrap();
     let spoof = honest(2, 666, 0);
     let later = t0 + Duration::from_secs(1);
-    assert_eq!(b.check_and_queue(&spoof.header, &bytes(&spoof), later), Err(SliceError::Takeover { actor: 2 }));
+    assert_eq!(b.check_and_queue(&spoof.header, &bytes(&spoof), PUBLISHER, later), Err(SliceError::Takeover { actor: 2 }));
     assert_eq!(&b.credits()[4..6], &[7, 0], "the live actor keeps its credits");
     // Its process is gone (dead-node check): the new incarnation takes over at once.
     b.set_live_actors([]);
-    assert_eq!(b.check_and_queue(&spoof.header, &bytes(&spoof), later), Ok(Accepted::Joined));
+    assert_eq!(b.check_and_queue(&spoof.header, &bytes(&spoof), PUBLISHER, later), Ok(Accepted::Joined));
     assert_eq!(&b.credits()[4..6], &[666, 0]);
 }
 
@@ -145,11 +148,11 @@ fn a_silent_remote_actor_is_taken_over_after_the_timeout() {
     let mut b = Batcher::new(&config(&[]));
     let t0 = Instant::now();
     let (old, new) = (honest(3, 1, 0), honest(3, 2, 0));
-    b.check_and_queue(&old.header, &bytes(&old), t0).unwrap();
+    b.check_and_queue(&old.header, &bytes(&old), PUBLISHER, t0).unwrap();
     let soon = t0 + Duration::from_secs(2);
-    assert_eq!(b.check_and_queue(&new.header, &bytes(&new), soon), Err(SliceError::Takeover { actor: 3 }));
+    assert_eq!(b.check_and_queue(&new.header, &bytes(&new), PUBLISHER, soon), Err(SliceError::Takeover { actor: 3 }));
     let after = t0 + Duration::from_millis(config(&[]).transport.takeover_ms + 1);
-    assert_eq!(b.check_and_queue(&new.header, &bytes(&new), after), Ok(Accepted::Joined));
+    assert_eq!(b.check_and_queue(&new.header, &bytes(&new), PUBLISHER, after), Ok(Accepted::Joined));
 }
 
 #[test]
@@ -172,14 +175,14 @@ fn credits_and_statistics_follow_incarnations() {
     let t0 = Instant::now();
     for c in [0, 0, 1, 1] {
         let s = honest(2, 7, c);
-        b.check_and_queue(&s.header, &bytes(&s), t0).unwrap();
+        b.check_and_queue(&s.header, &bytes(&s), PUBLISHER, t0).unwrap();
     }
     b.take(4).unwrap();
     assert_eq!(&b.credits()[4..6], &[7, 2], "4 slices = 2 contributions consumed");
     assert_eq!(b.totals.env_steps, 6);
     // The actor restarts (its old process is gone): counters start again, totals keep growing.
     let s = honest(2, 8, 0);
-    b.check_and_queue(&s.header, &bytes(&s), t0 + Duration::from_secs(60)).unwrap();
+    b.check_and_queue(&s.header, &bytes(&s), PUBLISHER, t0 + Duration::from_secs(60)).unwrap();
     assert_eq!(&b.credits()[4..6], &[8, 0]);
     assert_eq!(b.totals.env_steps, 9);
     assert_eq!(b.totals.play_steps, 3 + 1);
@@ -215,4 +218,53 @@ fn a_batch_has_the_models_shapes() {
     assert_eq!(batch.masked_actions.size(), vec![4, 2, 8]);
     assert_eq!(batch.losses.size(), vec![4, 5]);
     assert_eq!(batch.losses.double_value(&[0, 1]), f64::from(0.1f32));
+}
+
+#[test]
+fn a_counter_jump_is_refused_and_cannot_move_the_totals_out_of_range() {
+    let mut b = Batcher::new(&config(&[]));
+    // A stream first heard from at contribution 10^6 with env steps near u64::MAX.
+    let mut jump = honest(1, 3, 1_000_000);
+    jump.header.env_steps = u64::MAX - 10;
+    jump.header.step = 5;
+    assert!(matches!(send(&mut b, &jump), Err(SliceError::Counters { .. })));
+    // One first heard from past its first contribution, within what the run allows (an actor
+    // that was running before this learner): its earlier counts are not the run's to add.
+    let late = honest(2, 4, 1000);
+    send(&mut b, &late).unwrap();
+    assert_eq!(b.totals, PlayStats::default());
+    // Then play steps or distance that grow faster than env steps are refused.
+    let mut play = honest(2, 4, 1001);
+    play.header.play_steps = late.header.play_steps + 4;
+    assert!(matches!(send(&mut b, &play), Err(SliceError::Counters { detail }) if detail.contains("play steps grew")));
+    let mut far = honest(2, 4, 1001);
+    far.header.distance_sum = late.header.distance_sum + 3.0 * 1000.0;
+    assert!(matches!(send(&mut b, &far), Err(SliceError::Counters { detail }) if detail.contains("distance sum grew")));
+    send(&mut b, &honest(2, 4, 1001)).unwrap();
+    assert_eq!((b.totals.env_steps, b.totals.play_steps), (3, 2));
+    assert!(b.totals.distance_sum <= 3.0 * f64::from(SliceLimits::new(&config(&[])).distance));
+    // A resumed run allows for how long it has trained: the same jump an hour later is still
+    // beyond what an actor can step, a long-running actor's counters are not.
+    let mut resumed = Batcher::new(&config(&[]));
+    resumed.resume(PlayStats::default(), 3600.0);
+    assert!(matches!(send(&mut resumed, &jump), Err(SliceError::Counters { .. })));
+    let mut long_running = honest(1, 3, 50_000_000);
+    long_running.header.step = 5;
+    send(&mut resumed, &long_running).unwrap();
+}
+
+#[test]
+fn a_second_writer_in_a_live_stream_is_refused_as_a_takeover() {
+    let mut b = Batcher::new(&config(&[]));
+    let t0 = Instant::now();
+    let real = |c| honest(1, 9, c);
+    b.check_and_queue(&real(0).header, &bytes(&real(0)), PUBLISHER, t0).unwrap();
+    // Another publisher that read actor 1's incarnation sends its next contribution first.
+    let soon = t0 + Duration::from_millis(10);
+    assert_eq!(b.check_and_queue(&real(1).header, &bytes(&real(1)), 99, soon), Err(SliceError::Takeover { actor: 1 }));
+    assert_eq!(b.check_and_queue(&real(1).header, &bytes(&real(1)), PUBLISHER, soon), Ok(Accepted::Queued), "the real one is trained on");
+    // The same actor through a restarted bridge (a new publisher) once the old one went silent.
+    let later = soon + Duration::from_millis(config(&[]).transport.takeover_ms + 1);
+    assert_eq!(b.check_and_queue(&real(2).header, &bytes(&real(2)), 42, later), Ok(Accepted::Queued));
+    assert_eq!(b.check_and_queue(&real(3).header, &bytes(&real(3)), PUBLISHER, later), Err(SliceError::Takeover { actor: 1 }));
 }

@@ -108,6 +108,8 @@ pub struct Models {
     pub loss_bins: Vec<f64>,
     /// The unit of `loss_bins` (`policy.loss_scale`).
     pub loss_scale: LossScale,
+    /// The largest |weight| a loaded blob may hold (`transport.max_weight`).
+    pub max_weight: f32,
     pub wm: WorldModel,
     pub sm: SelfModel,
     device: Device,
@@ -167,6 +169,7 @@ impl Models {
             architecture: arch,
             loss_bins: config.policy.loss_bins.clone(),
             loss_scale: config.policy.loss_scale,
+            max_weight: config.transport.max_weight as f32,
             wm: WorldModel { encoder: wm_encoder, id, lf },
             sm,
             device,
@@ -280,7 +283,7 @@ impl Models {
     /// Refused weights — another format, variant or architecture, a missing, extra or misshapen
     /// tensor, a NaN or infinite value — leave the model exactly as it was.
     pub fn load_weights(&mut self, bytes: &[u8]) -> Result<(), WeightsError> {
-        weights::load_into(&self.named_variables(), bytes, super::optim::PREFIX, |metadata| self.check_metadata(metadata))
+        weights::load_into(&self.named_variables(), bytes, super::optim::PREFIX, self.max_weight, |metadata| self.check_metadata(metadata))
     }
 
     pub(crate) fn check_header(&self, file: &WeightsFile) -> Result<(), WeightsError> {

@@ -212,4 +212,10 @@ impl Models {
     pub fn all_finite(&self) -> bool {
         self.named_variables().iter().all(|(_, t)| all_finite(t))
     }
+
+    /// The name of a weight beyond ±`max_weight`, if any: actors would refuse such a blob.
+    pub fn beyond_max_weight(&self) -> Option<String> {
+        let bound = f64::from(self.max_weight);
+        self.named_variables().into_iter().find(|(_, t)| t.numel() > 0 && t.abs().max().double_value(&[]) > bound).map(|(n, _)| n)
+    }
 }

@@ -17,6 +17,14 @@ const SAFETENSORS_LEN_BYTES: usize = 8;
 /// Whether every little-endian f32 in `bytes` is finite (exponent not all ones, which is NaN or
 /// ±inf). A fold without early exit, so the compiler vectorises it: 2.3-2.8x faster than `all` on an
 /// actor's 0.84 MB of weights, which it checks at every broadcast.
+/// Every f32 finite with |x| ≤ `bound`: on the bits, |x| is the word without its sign, and for
+/// non-negative floats (inf and NaN included, above every finite bound) the order of the bits is
+/// the order of the values.
+fn all_within_f32(bytes: &[u8], bound: f32) -> bool {
+    let limit = bound.abs().to_bits();
+    !bytes.chunks_exact(4).fold(false, |bad, b| bad | (u32::from_le_bytes([b[0], b[1], b[2], b[3]]) & 0x7fff_ffff > limit))
+}
+
 fn all_finite_f32(bytes: &[u8]) -> bool {
     const EXPONENT: u32 = 0x7f80_0000;
     !bytes.chunks_exact(4).fold(false, |bad, b| bad | (u32::from_le_bytes([b[0], b[1], b[2], b[3]]) & EXPONENT == EXPONENT))
@@ -44,6 +52,8 @@ pub enum WeightsError {
     Dtype { name: String, found: String },
     #[error("tensor `{name}` holds a NaN or infinite value")]
     NonFinite { name: String },
+    #[error("tensor `{name}` holds a value beyond ±{bound}, which training does not produce (transport.max_weight)")]
+    OutOfRange { name: String, bound: f32 },
 }
 
 /// A decoded file: its metadata and its tensors (on the CPU), by name.
@@ -140,6 +150,7 @@ pub fn load_into(
     targets: &[(String, Tensor)],
     bytes: &[u8],
     ignore_prefix: &str,
+    max_abs: f32,
     check_metadata: impl FnOnce(&HashMap<String, String>) -> Result<(), WeightsError>,
 ) -> Result<(), WeightsError> {
     // One parse of the header (SafeTensors::deserialize would parse it again): read_metadata has
@@ -161,6 +172,9 @@ pub fn load_into(
         let values = &data[info.data_offsets.0..info.data_offsets.1];
         if !all_finite_f32(values) {
             return Err(WeightsError::NonFinite { name: name.clone() });
+        }
+        if !all_within_f32(values, max_abs) {
+            return Err(WeightsError::OutOfRange { name: name.clone(), bound: max_abs });
         }
         source.push(values);
     }

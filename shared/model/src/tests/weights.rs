@@ -122,6 +122,8 @@ fn refused_weights_leave_the_model_bit_for_bit_unchanged() {
         ("truncated by one byte", good[..good.len() - 1].to_vec(), |e, _| matches!(e, WeightsError::Format(_))),
         ("one NaN", poisoned(f64::NAN), |e, last| matches!(e, WeightsError::NonFinite { name } if name == last)),
         ("one −∞", poisoned(f64::NEG_INFINITY), |e, last| matches!(e, WeightsError::NonFinite { name } if name == last)),
+        ("one finite 3e38", poisoned(3e38), |e, last| matches!(e, WeightsError::OutOfRange { name, .. } if name == last)),
+        ("one −1001", poisoned(-1001.0), |e, last| matches!(e, WeightsError::OutOfRange { name, bound } if name == last && *bound == 1000.0)),
         ("wrong shape", with_last(Tensor::zeros([2, 3], (Kind::Float, Device::Cpu))), |e, last| {
             matches!(e, WeightsError::Shape { name, found, .. } if name == last && found == &[2, 3])
         }),
@@ -133,6 +135,11 @@ fn refused_weights_leave_the_model_bit_for_bit_unchanged() {
     }
     let err = target.load_weights(&poisoned(f64::NAN)).unwrap_err();
     assert!(err.to_string().contains(&last) && err.to_string().contains("NaN"), "the reason names the tensor: {err}");
+
+    // A weight at the bound is a weight training may have produced.
+    target.load_weights(&poisoned(-1000.0)).expect("|w| = transport.max_weight loads");
+    target.load_weights(&good).unwrap();
+    assert!(source.beyond_max_weight().is_none());
 
     // The same model still takes good weights, all of them.
     target.load_weights(&good).expect("good weights load after refusals");

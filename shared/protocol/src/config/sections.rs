@@ -378,6 +378,11 @@ pub struct TransportConfig {
     /// anything 1000x above it is a broken or hostile actor, and is refused before it reaches the
     /// self-model's targets.
     pub max_loss: f64,
+    /// The largest |weight| a broadcast may carry (ours: 1000). Trained weights stay near 1 (the
+    /// largest in a 40,000-update ID-SP run: 1.8; LF-SP's: 1.4): a finite blob far beyond that
+    /// (every weight 3e38) cannot come from training, and acting on it makes every loss
+    /// non-finite. Actors refuse such a blob, and the learner refuses to broadcast or checkpoint it.
+    pub max_weight: f64,
 }
 
 impl Default for TransportConfig {
@@ -391,6 +396,7 @@ impl Default for TransportConfig {
             takeover_ms: 10_000,
             max_queued_contributions: 4,
             max_loss: 1000.0,
+            max_weight: 1000.0,
         }
     }
 }

@@ -171,6 +171,7 @@ fn transport(c: &Config) -> Check {
         format!("must be at least training.actors ({}), got {}", c.training.actors, t.max_actors)
     })?;
     at_least(t.dead_node_check_ms, 10, "transport.dead_node_check_ms")?;
+    positive(t.max_weight, "transport.max_weight")?;
     at_least(t.credit_timeout_ms, 100, "transport.credit_timeout_ms")
 }
 

@@ -56,6 +56,18 @@ impl PlayStats {
         self.distance_sum += o.distance_sum;
     }
 
+    /// Why these totals cannot be physical, if they cannot: more play steps than steps, or a mean
+    /// agent–object distance beyond the room's diagonal `max_distance` (metres).
+    pub fn impossible(&self, max_distance: f64) -> Option<&'static str> {
+        if self.play_steps > self.env_steps || self.play2_steps > self.play_steps {
+            return Some("more play steps than env steps");
+        }
+        if !(0.0..=self.env_steps as f64 * max_distance * (1.0 + 1e-9) + 1e-6).contains(&self.distance_sum) {
+            return Some("a distance sum outside [0, env steps x room diagonal]");
+        }
+        None
+    }
+
     /// Whether any count is below `earlier`'s: cumulative counts of one actor never go back.
     pub fn went_back_from(&self, earlier: &PlayStats) -> bool {
         self.env_steps < earlier.env_steps
@@ -81,5 +93,9 @@ mod tests {
         assert_eq!(later.minus(&s), PlayStats { env_steps: 3, ..Default::default() });
         assert_eq!(s.minus(&later).env_steps, 0);
         assert!(s.went_back_from(&later) && !later.went_back_from(&s));
+        assert_eq!(s.impossible(1.5), None);
+        assert!(PlayStats { play_steps: 3, ..s }.impossible(1.5).is_some());
+        assert!(s.impossible(0.9).is_some(), "a mean distance of 1 m in a room whose diagonal is 0.9 m");
+        assert!(PlayStats { distance_sum: f64::NAN, ..s }.impossible(1.5).is_some());
     }
 }
