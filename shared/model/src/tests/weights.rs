@@ -140,6 +140,10 @@ fn refused_weights_leave_the_model_bit_for_bit_unchanged() {
     target.load_weights(&poisoned(-1000.0)).expect("|w| = transport.max_weight loads");
     target.load_weights(&good).unwrap();
     assert!(source.beyond_max_weight().is_none());
+    tch::no_grad(|| {
+        let _ = target.named_variables()[0].1.flatten(0, -1).get(0).fill_(-1500.0);
+    });
+    assert_eq!(target.beyond_max_weight().as_deref(), Some(target.named_variables()[0].0.as_str()), "the learner would not broadcast it");
 
     // The same model still takes good weights, all of them.
     target.load_weights(&good).expect("good weights load after refusals");
