@@ -25,7 +25,7 @@ import decisions  # noqa: E402
 WINDOW = 2000
 # Rungs whose change cannot alter a random policy's play (what the walls look like: its actions
 # never depend on the frames) are judged against the twin of the rung they build on.
-TWIN_RUNG = {"R2a": "R1", "R4": "R1"}
+TWIN_RUNG = {"R2a": "R1", "R3": "R1", "R4": "R1"}
 ATTENTION_RATIO = 3.0
 NAME = re.compile(r"^(?P<rung>.+)-(?P<variant>[A-Z]+-(SP|RP))-s(?P<seed>\d+)$")
 
