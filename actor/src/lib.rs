@@ -4,12 +4,11 @@
 pub mod actor_loop;
 pub mod dataset;
 pub mod history;
-pub mod playroom;
-pub mod render;
 pub mod stages;
 pub mod tools;
 pub mod window;
 
+pub use room::{playroom, render};
 use protocol::ConfigArgs;
 
 /// Options of `actor run`.

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 /// Object slots a playroom can hold (the paper's rooms have 1 or 2 objects).
 pub const MAX_OBJECTS: usize = 2;
 
-/// The 16 shapes' names, indexed by `ObjectTruth::shape_id` (meshes: `actor::playroom::shapes`).
+/// The 16 shapes' names, indexed by `ObjectTruth::shape_id` (meshes: `room::playroom::shapes`).
 pub const SHAPE_NAMES: [&str; 16] = [
     "sphere",
     "ellipsoid",
@@ -31,7 +31,7 @@ pub const SHAPE_NAMES: [&str; 16] = [
 #[derive(Debug, Clone, Copy, Default, PartialEq, Pod, Zeroable, Serialize, Deserialize)]
 #[repr(C)]
 pub struct ObjectTruth {
-    /// Index into the 16 shapes (`actor::playroom::shapes`).
+    /// Index into the 16 shapes (`room::playroom::shapes`).
     pub shape_id: u32,
     /// Pixels of the frame that show this object (from the object-id pass).
     pub visible_pixels: u32,

@@ -17,7 +17,7 @@ pub const ACTION_TOLERANCE: f32 = 1e-3;
 /// its scene at the next step, and the frame that shows it may still be sent.
 const ROOM_MARGIN: f32 = 1.0;
 
-/// Shapes an object can have (`actor::playroom::shapes`).
+/// Shapes an object can have (`room::playroom::shapes`).
 pub const SHAPES: u32 = 16;
 
 /// The bounds of one receiver's config.
