@@ -21,6 +21,6 @@ for arg in "$@"; do
   esac
 done
 
-scripts/setup.sh --quiet
+scripts/setup.sh --quiet --no-python
 source scripts/env.sh
 exec "$BIN/learner" launch "$@"

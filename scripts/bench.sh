@@ -36,7 +36,7 @@ done
 [[ "$SCALE_S" =~ ^[0-9]+$ ]] && [ "$SCALE_S" -ge 20 ] || { echo "bench.sh: --scale-seconds must be a whole number >= 20" >&2; exit 2; }
 want() { [[ ",$ONLY," == *",$1,"* ]]; }
 
-scripts/setup.sh --quiet
+scripts/setup.sh --quiet --no-python
 source scripts/env.sh
 echo "==> building the benchmarks (release)"
 cargo build --release --workspace --bins --quiet

@@ -20,7 +20,7 @@ for arg in "$@"; do
     exit 2
   fi
 done
-scripts/setup.sh --quiet
+scripts/setup.sh --quiet --no-python
 source scripts/env.sh
 mkdir -p "$BIN"
 exec 9>"$BIN/.lock"

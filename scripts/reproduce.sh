@@ -46,7 +46,7 @@ CONFIG="configs/$PROFILE.toml"
 [ -f "$CONFIG" ] || { echo "reproduce.sh: --profile: no $CONFIG" >&2; exit 2; }
 [[ "$MINUTES" =~ ^[0-9]+$ ]] || { echo "reproduce.sh: --minutes must be a whole number" >&2; exit 2; }
 
-if [ -z "$BIN" ]; then scripts/setup.sh --quiet; BIN=target/release; fi
+if [ -z "$BIN" ]; then scripts/setup.sh --quiet --no-python; BIN=target/release; fi
 source scripts/env.sh
 OUT="results/$PROFILE"
 RUNS="$OUT/runs"

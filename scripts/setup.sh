@@ -2,24 +2,28 @@
 # Set up everything Playroom needs on a fresh machine, idempotently:
 #   1. Debian packages for rendering on CPU (lavapipe) — skipped when present;
 #   2. a project-local Python venv (.venv) with torch==2.15.0, the libtorch that tch 0.27 links;
-#   3. a release build of the workspace, whose binaries find libtorch through an rpath.
+#   3. a release build of the workspace, whose binaries find libtorch through an rpath;
+#   4. the Python module `playroom` (Gymnasium environments, shared/gym) built by maturin into .venv.
 # Safe to rerun; prints nothing but a line per step when there is nothing to do.
-# Options: --no-build (steps 1-2 only), --quiet (no step lines), --browser (also headless Chromium,
-# which only the tests need: they open the live page in a real browser; scripts/test.sh passes it).
+# Options: --no-build (steps 1-2 only), --no-python (no step 4: the launcher and the campaign need
+# only the binaries), --quiet (no step lines), --browser (also headless Chromium, which only the
+# tests need: they open the live page in a real browser; scripts/test.sh passes it).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
 BUILD=1
+PYTHON=1
 QUIET=0
 BROWSER=0
 for arg in "$@"; do
   case "$arg" in
     --no-build) BUILD=0 ;;
+    --no-python) PYTHON=0 ;;
     --quiet) QUIET=1 ;;
     --browser) BROWSER=1 ;;
-    -h|--help) sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "setup.sh: unknown option '$arg' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -29,7 +33,8 @@ trap 'echo "setup.sh: step \"$STEP\" failed (exit $?); see the messages above" >
 step() { STEP="$1"; [ "$QUIET" = 1 ] || echo "==> $1"; }
 
 TORCH_VERSION="2.15.0"
-PY_PACKAGES=("torch==$TORCH_VERSION" "numpy" "safetensors")
+# gymnasium, maturin and pytest: the Python module `playroom` (step 4) and its tests.
+PY_PACKAGES=("torch==$TORCH_VERSION" "numpy" "safetensors" "gymnasium==1.4.0" "maturin==1.16.0" "pytest==9.2.0")
 VENV="$ROOT/.venv"
 STAMP="$VENV/.playroom-python-ok"
 
@@ -120,5 +125,15 @@ if [ "$BUILD" = 1 ]; then
   else
     cargo build --release --workspace --bins --quiet
   fi
+fi
+
+# --- 4. The Python module --------------------------------------------------------------------------
+# An editable install: the Python sources stay in shared/gym/python, the extension is built by
+# cargo into target/ (building the one crate resolves the room's dependencies' features apart from
+# the workspace's, so a first build of it compiles rapier3d and wgpu once more, ~5 minutes).
+if [ "$BUILD" = 1 ] && [ "$PYTHON" = 1 ]; then
+  step "building the Python module playroom into .venv (maturin develop)"
+  # maturin reports progress on stderr even when quiet: shown only if it fails.
+  built="$(VIRTUAL_ENV="$VENV" "$VENV/bin/maturin" develop --release --quiet -m "$ROOT/shared/gym/Cargo.toml" 2>&1)" || { echo "$built" >&2; false; }
 fi
 trap - ERR

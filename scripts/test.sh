@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Run the whole test suite: set up what is missing (scripts/setup.sh), then test every crate of the
-# workspace in release mode (the same build the binaries use, so nothing is compiled twice). Set-up
-# here includes headless Chromium, in which a test opens the live page.
+# workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
+# the Python module's tests (pytest, shared/gym/tests). Set-up here includes headless Chromium, in
+# which a test opens the live page.
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config`.
 # The last line sums every test binary's result ("N passed, M failed"), since cargo's own last
 # line belongs to the (empty) doc tests.
@@ -15,6 +16,11 @@ log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
 cargo test --release --workspace "$@" 2>&1 | tee "$log" || status=$?
-awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+if [ "$#" = 0 ]; then
+  echo "==> pytest shared/gym/tests"
+  .venv/bin/python -m pytest -q -p no:cacheprovider shared/gym/tests 2>&1 | tee -a "$log" || status=$?
+fi
+# cargo's "test result: ok. N passed; M failed" lines and pytest's "N passed, M failed in ..." line.
+awk '/^test result:/ || / passed| failed/ && / in [0-9.]+s/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "%d passed, %d failed\n", p, f }' "$log"
 exit "$status"

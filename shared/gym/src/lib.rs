@@ -1,0 +1,274 @@
+//! `playroom._room`: the playroom of `shared/room` for Python. One [`Room`] is one playroom, the
+//! one our actors step; [`Rooms`] steps many of them at once on threads, outside the GIL. The
+//! Gymnasium classes around them are Python (`python/playroom/env.py`); this module only moves
+//! frames, actions and ground truth across, with the checks an actor makes.
+//!
+//! An action is refused (ValueError, nothing stepped) if it has the wrong length or a non-finite
+//! value; values outside [−1, 1] are clipped, as the playroom clips an actor's.
+
+use std::path::Path;
+
+use protocol::Config;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+use room::playroom::Playroom;
+
+/// The resolved config of `path` with `overrides` (`section.key=value`), refused with the message
+/// our command-line tools print for the same mistake.
+fn load_config(path: &str, overrides: Vec<String>) -> PyResult<Config> {
+    Config::load(Path::new(path), &overrides).map_err(|e| PyValueError::new_err(chain(&e)))
+}
+
+/// An error with its causes, as `anyhow`'s `{:#}` prints them in our binaries.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s = format!("{s}: {c}");
+        cause = c.source();
+    }
+    s
+}
+
+fn new_playroom(config: &Config, seed: u64) -> PyResult<Playroom> {
+    Playroom::new(&config.playroom, seed, None).map_err(|e| PyRuntimeError::new_err(format!("cannot build the playroom: {}", chain(&e))))
+}
+
+/// Why `action` cannot be stepped, if it cannot.
+fn check_action(action: &[f32], dim: usize) -> Result<(), String> {
+    if action.len() != dim {
+        return Err(format!("an action has {dim} values (2 + 6 x n_objects), got {}", action.len()));
+    }
+    if let Some(i) = action.iter().position(|a| !a.is_finite()) {
+        return Err(format!("action[{i}] is {}: actions must be finite", action[i]));
+    }
+    Ok(())
+}
+
+/// One playroom.
+#[pyclass(module = "playroom._room")]
+pub struct Room {
+    config: Config,
+    playroom: Option<Playroom>,
+    /// The scene ended with the last step: its last frame is shown until `reset`.
+    over: bool,
+}
+
+impl Room {
+    fn live(&mut self) -> PyResult<&mut Playroom> {
+        self.playroom.as_mut().ok_or_else(|| PyRuntimeError::new_err("this room is closed"))
+    }
+}
+
+#[pymethods]
+impl Room {
+    /// A playroom from profile `config` with `overrides`, its first scene drawn from `seed`.
+    #[new]
+    #[pyo3(signature = (config, overrides = Vec::new(), seed = 0))]
+    fn new(config: &str, overrides: Vec<String>, seed: u64) -> PyResult<Room> {
+        let config = load_config(config, overrides)?;
+        let playroom = new_playroom(&config, seed)?;
+        Ok(Room { config, playroom: Some(playroom), over: false })
+    }
+
+    /// Start a new scene: the first of the scenes drawn from `seed`, or the next one.
+    #[pyo3(signature = (seed = None))]
+    fn reset(&mut self, seed: Option<u64>) -> PyResult<()> {
+        let playroom = self.live()?;
+        match seed {
+            Some(seed) => playroom.reseed(seed),
+            None => playroom.reset(),
+        }
+        self.over = false;
+        Ok(())
+    }
+
+    /// One env step. Returns (the action as it acted: clipped, empty slots and blocked ego-motion
+    /// zeroed; whether the scene is over). At a scene's end the frame is its last one.
+    fn step(&mut self, py: Python<'_>, action: Vec<f32>) -> PyResult<(Vec<f32>, bool)> {
+        if self.over {
+            return Err(PyRuntimeError::new_err("the scene is over: call reset() before stepping again"));
+        }
+        let playroom = self.live()?;
+        check_action(&action, playroom.action_dim()).map_err(PyValueError::new_err)?;
+        let physics = py.detach(|| {
+            let physics = playroom.step_physics(&action);
+            playroom.render();
+            physics
+        });
+        self.over = physics.scene_over;
+        Ok((physics.masked_action, physics.scene_over))
+    }
+
+    /// The current frame: RGB, height x width x 3 bytes, top row first.
+    fn frame<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let playroom = self.live()?;
+        Ok(PyBytes::new(py, playroom.frame()))
+    }
+
+    /// The current frame's ground truth, as JSON (protocol::GroundTruth).
+    fn truth(&mut self) -> PyResult<String> {
+        let playroom = self.live()?;
+        Ok(serde_json::to_string(playroom.ground_truth()).expect("ground truth serialises"))
+    }
+
+    /// The scene counter: 0 for the first scene of a seed, +1 at each reset.
+    fn scene_id(&mut self) -> PyResult<u64> {
+        Ok(self.live()?.scene_id())
+    }
+
+    /// The resolved config, as TOML.
+    fn config_toml(&self) -> String {
+        self.config.to_toml_string()
+    }
+
+    #[getter]
+    fn action_dim(&self) -> usize {
+        protocol::wire::ActionLayout::new(self.config.playroom.n_objects).dim()
+    }
+
+    /// (height, width) of a frame.
+    #[getter]
+    fn image_shape(&self) -> (usize, usize) {
+        (self.config.playroom.image_height as usize, self.config.playroom.image_width as usize)
+    }
+
+    /// Free the renderer and the physics; any later call but `close` raises.
+    fn close(&mut self) {
+        self.playroom = None;
+    }
+
+    #[getter]
+    fn closed(&self) -> bool {
+        self.playroom.is_none()
+    }
+}
+
+/// Many playrooms, stepped together on one thread each, outside the GIL.
+#[pyclass(module = "playroom._room")]
+pub struct Rooms {
+    config: Config,
+    rooms: Vec<Playroom>,
+    over: Vec<bool>,
+    closed: bool,
+}
+
+#[pymethods]
+impl Rooms {
+    /// `n` playrooms of one profile; room i's first scene is drawn from `seeds[i]`.
+    #[new]
+    #[pyo3(signature = (config, seeds, overrides = Vec::new()))]
+    fn new(config: &str, seeds: Vec<u64>, overrides: Vec<String>) -> PyResult<Rooms> {
+        if seeds.is_empty() {
+            return Err(PyValueError::new_err("at least one room (one seed)"));
+        }
+        let config = load_config(config, overrides)?;
+        let rooms = seeds.iter().map(|&s| new_playroom(&config, s)).collect::<PyResult<Vec<_>>>()?;
+        Ok(Rooms { over: vec![false; rooms.len()], config, rooms, closed: false })
+    }
+
+    /// Room `i` starts a new scene: the first drawn from `seed`, or its next one.
+    #[pyo3(signature = (i, seed = None))]
+    fn reset(&mut self, i: usize, seed: Option<u64>) -> PyResult<()> {
+        self.check_open()?;
+        let room = self.rooms.get_mut(i).ok_or_else(|| PyValueError::new_err(format!("no room {i}")))?;
+        match seed {
+            Some(seed) => room.reseed(seed),
+            None => room.reset(),
+        }
+        self.over[i] = false;
+        Ok(())
+    }
+
+    /// Step every room whose mask entry is true with its row of `actions` (n x action_dim f32,
+    /// little-endian bytes). Returns the masked actions (bytes, same layout) and which scenes ended.
+    fn step(&mut self, py: Python<'_>, actions: &[u8], mask: Vec<bool>) -> PyResult<(Vec<u8>, Vec<bool>)> {
+        self.check_open()?;
+        let (n, dim) = (self.rooms.len(), protocol::wire::ActionLayout::new(self.config.playroom.n_objects).dim());
+        if actions.len() != n * dim * 4 || mask.len() != n {
+            return Err(PyValueError::new_err(format!("actions must be {n} x {dim} float32 and the mask {n} booleans")));
+        }
+        let rows: Vec<Vec<f32>> = actions.chunks_exact(dim * 4).map(|r| r.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()).collect();
+        for (i, row) in rows.iter().enumerate().filter(|(i, _)| mask[*i]) {
+            check_action(row, dim).map_err(|e| PyValueError::new_err(format!("room {i}: {e}")))?;
+            if self.over[i] {
+                return Err(PyRuntimeError::new_err(format!("room {i}: its scene is over: reset it before stepping it again")));
+            }
+        }
+        let results: Vec<Option<room::playroom::PhysicsStep>> = py.detach(|| {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = self
+                    .rooms
+                    .iter_mut()
+                    .zip(&rows)
+                    .zip(&mask)
+                    .map(|((room, row), &go)| {
+                        s.spawn(move || {
+                            go.then(|| {
+                                let physics = room.step_physics(row);
+                                room.render();
+                                physics
+                            })
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().expect("a room's step panicked")).collect()
+            })
+        });
+        let mut masked = vec![0u8; n * dim * 4];
+        let mut ended = vec![false; n];
+        for (i, r) in results.into_iter().enumerate() {
+            if let Some(r) = r {
+                for (k, v) in r.masked_action.iter().enumerate() {
+                    masked[(i * dim + k) * 4..(i * dim + k + 1) * 4].copy_from_slice(&v.to_le_bytes());
+                }
+                ended[i] = r.scene_over;
+                self.over[i] = r.scene_over;
+            }
+        }
+        Ok((masked, ended))
+    }
+
+    /// Every room's frame, n x height x width x 3 bytes.
+    fn frames<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        self.check_open()?;
+        Ok(PyBytes::new(py, &self.rooms.iter().flat_map(|r| r.frame().iter().copied()).collect::<Vec<u8>>()))
+    }
+
+    /// Every room's ground truth, as one JSON list.
+    fn truths(&self) -> PyResult<String> {
+        self.check_open()?;
+        let all: Vec<_> = self.rooms.iter().map(|r| *r.ground_truth()).collect();
+        Ok(serde_json::to_string(&all).expect("ground truth serialises"))
+    }
+
+    #[getter]
+    fn action_dim(&self) -> usize {
+        protocol::wire::ActionLayout::new(self.config.playroom.n_objects).dim()
+    }
+
+    #[getter]
+    fn image_shape(&self) -> (usize, usize) {
+        (self.config.playroom.image_height as usize, self.config.playroom.image_width as usize)
+    }
+
+    fn close(&mut self) {
+        self.rooms.clear();
+        self.closed = true;
+    }
+}
+
+impl Rooms {
+    fn check_open(&self) -> PyResult<()> {
+        if self.closed { Err(PyRuntimeError::new_err("these rooms are closed")) } else { Ok(()) }
+    }
+}
+
+#[pymodule]
+fn _room(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Room>()?;
+    m.add_class::<Rooms>()?;
+    m.add("SHAPE_NAMES", protocol::SHAPE_NAMES.to_vec())?;
+    Ok(())
+}
