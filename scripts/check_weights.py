@@ -8,7 +8,7 @@ max |diff| > 1e-4.
 
 If DIR also holds batch.json (B, the loss bins and the Rust batch-mean losses) with batch_frames.bin
 (u8 [B,3,H,W,3]), batch_actions.bin, batch_masked.bin (f32 [B,2,A]) and batch_losses.bin (f32 [B,T]),
-the whole file is loaded (strictly, every name and shape) into scripts/playroom_torch.py's Models and
+the whole file is loaded (strictly, every name and shape) into playroom.networks' Models and
 the learner's three losses are compared too; and if it holds after_steps.safetensors (the Rust weights
 after batch["steps"] updates on that batch), the same updates (element-wise clip, torch.optim.Adam) are
 taken in PyTorch and every parameter compared."""

@@ -24,6 +24,8 @@ enum Command {
     Bench(actor::tools::bench::BenchArgs),
     /// Self-prediction maps for a rollout of a trained agent, as PNGs (the paper's Figure 5).
     Selfpred(actor::tools::selfpred::SelfPredArgs),
+    /// σ of given candidate actions in one state, as the curious policy scores them (raw f32 files).
+    Score(actor::tools::score::ScoreArgs),
     /// A video of a trained agent acting in a seeded room: camera beside a plan, as a GIF.
     Replay(actor::tools::replay::ReplayArgs),
     /// Generate the evaluation datasets (ID validation, transfer) with a random policy (docs/datasets.md).
@@ -47,6 +49,7 @@ fn main() -> ExitCode {
         Command::Selfpred(args) => actor::tools::selfpred::selfpred(&args),
         Command::Dataset(args) => actor::dataset::dataset(&args),
         Command::Replay(args) => actor::tools::replay::replay(&args),
+        Command::Score(args) => actor::tools::score::score(&args),
     };
     protocol::exit_code(result)
 }

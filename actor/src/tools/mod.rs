@@ -1,9 +1,10 @@
 //! Tools for people: look at the playroom (`snapshot`, `shapes`), at what a trained agent expects
-//! (`selfpred`) and does (`replay`), and time it (`bench`); `canvas` draws for them.
+//! (`selfpred`, `score`) and does (`replay`), and time it (`bench`); `canvas` draws for them.
 
 pub mod bench;
 pub mod canvas;
 pub mod replay;
+pub mod score;
 pub mod shapes;
 pub mod selfpred;
 pub mod snapshot;

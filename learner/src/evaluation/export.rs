@@ -1,6 +1,6 @@
 //! `learner export`: one checkpoint of a run (the newest valid one by default) as plain safetensors
 //! weights — what `actor selfpred --weights` loads, and what PyTorch opens as it is
-//! (scripts/playroom_torch.py). Written to a temporary name and renamed, like checkpoints.
+//! (`playroom.networks`, shared/gym/python). Written to a temporary name and renamed, like checkpoints.
 
 use std::path::PathBuf;
 
