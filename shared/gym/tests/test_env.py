@@ -236,3 +236,29 @@ def test_a_scene_end_must_be_followed_by_reset():
     env.reset()
     env.step(np.zeros(8, np.float32))
     env.close()
+
+
+def test_the_vector_env_refuses_bad_actions_and_stays_usable():
+    envs = playroom.PlayroomVectorEnv(2, config=SMOKE)
+    envs.reset(seed=5)
+    with pytest.raises(ValueError, match=r"actions shape \(8,\), expected \(2, 8\)"):
+        envs.step(np.zeros(8, np.float32))
+    bad = np.zeros((2, 8), np.float32)
+    bad[1, 0] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        envs.step(bad)
+    obs, *_ = envs.step(np.zeros((2, 8), np.float32))
+    assert obs.shape == (2, 32, 32, 3)
+    # Room i of a vector env is the single env seeded with seed + i, step for step.
+    single = playroom.PlayroomEnv(SMOKE)
+    a, _ = rollout(single, seed=6, steps=10)
+    envs.reset(seed=5)
+    rng = np.random.default_rng(0)
+    frames = [envs.reset(seed=5)[0][1]]
+    for _ in range(10):
+        step = np.stack([np.zeros(8, np.float32), rng.uniform(-1, 1, 8).astype(np.float32)])
+        frames.append(envs.step(step)[0][1])
+    assert np.array_equal(np.stack(frames), a)
+    envs.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        envs.step(np.zeros((2, 8), np.float32))
