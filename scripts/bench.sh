@@ -14,7 +14,7 @@
 # Writes bench/report.md (a table) and bench/report.json (one flat object of numbers).
 # Benchmarks print and compare; no test asserts a time. The machine should be otherwise idle.
 #
-# Usage: scripts/bench.sh [--quick] [--scale-seconds S] [--only actor,transport,models,scaling,pipeline,bridge,renderer]
+# Usage: scripts/bench.sh [--quick] [--scale-seconds S] [--only actor,transport,models,scaling,pipeline,bridge,renderer,gym]
 #   --quick            fewer repetitions and 30 s scaling runs (a smoke run of the script itself)
 #   --scale-seconds S  length of each scaling run (default 75; the first 25 s are warm-up)
 set -euo pipefail
@@ -23,7 +23,7 @@ cd "$ROOT"
 
 SCALE_S=75
 QUICK=0
-ONLY="actor,transport,models,scaling,pipeline,bridge,renderer"
+ONLY="actor,transport,models,scaling,pipeline,bridge,renderer,gym"
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) QUICK=1; SCALE_S=30; shift ;;
@@ -158,6 +158,15 @@ if want renderer; then
       --out "$OUT/raw/renderer_${i}_${backend}.json"
   done
   stamp renderer
+fi
+
+# The Python environments (shared/gym) against the playroom alone, stepped from the same process.
+if want gym; then
+  echo "==> gym: PlayroomEnv and PlayroomVectorEnv against the playroom alone"
+  scripts/setup.sh --quiet
+  GYM_S=5; [ "$QUICK" = 1 ] && GYM_S=1
+  .venv/bin/python scripts/bench_gym.py --seconds "$GYM_S" --json "$OUT/raw/gym.json" | tee "$OUT/raw/gym.txt"
+  stamp gym
 fi
 
 echo "==> report"

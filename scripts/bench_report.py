@@ -171,6 +171,9 @@ def main():
             out["learner_rss_mb"] = m["learner_rss_kb"] / 1024
             out["learner_pss_mb"] = m["learner_pss_kb"] / 1024
         out["shm_mb_16"] = m["dev_shm_kb"] / 1024
+    gym_path = os.path.join(args.dir, "raw", "gym.json")
+    if os.path.exists(gym_path):
+        out.update({f"gym_{k}": v for k, v in load_json(gym_path).items()})
     # The keys users rely on are always present (null where a part was skipped or failed).
     for key in REQUIRED + ["pipeline_efficiency_16"]:
         out.setdefault(key, None)
@@ -263,6 +266,14 @@ def main():
         for b, label in [("vulkan", "lavapipe (`vulkan`, the default)"), ("gl", "GL (`gl`)")]:
             lines.append(f"| {label} | {r(b, 'updates_per_s')} | {r(b, 'efficiency')} | {r(b, 'step_ms')} | {r(b, 'step_in_run_ratio')}× |")
         lines += ["", f"GL / lavapipe, updates/s: **{fmt(out['renderer_gl_vs_vulkan_updates_per_s_16'])}×** (`renderer_gl_vs_vulkan_updates_per_s_16`).", ""]
+    if out.get("gym_env_steps_per_s") is not None:
+        lines += ["## The Python environments (cpu profile, one process)", "",
+                  "| what | steps/s | ratio |", "|---|---|---|",
+                  f"| the playroom alone (`playroom._room.Room`) | {fmt(out['gym_room_steps_per_s'])} | 1 |",
+                  f"| `PlayroomEnv` | {fmt(out['gym_env_steps_per_s'])} | {fmt(out['gym_env_over_room'])}× the playroom alone |"]
+        for n in (1, 2, 4, 8):
+            lines.append(f"| `PlayroomVectorEnv`, {n} rooms | {fmt(out.get(f'gym_vector_{n}_steps_per_s'))} | {fmt(out.get(f'gym_vector_{n}_over_env'))}× one `PlayroomEnv` |")
+        lines.append("")
     lines += ["## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:
         lines.append(f"- `{k}`: {fmt(out.get(k))} MB")

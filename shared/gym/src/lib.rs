@@ -196,24 +196,26 @@ impl Rooms {
                 return Err(PyRuntimeError::new_err(format!("room {i}: its scene is over: reset it before stepping it again")));
             }
         }
+        let step = |room: &mut Playroom, row: &[f32], go: bool| {
+            go.then(|| {
+                let physics = room.step_physics(row);
+                room.render();
+                physics
+            })
+        };
         let results: Vec<Option<room::playroom::PhysicsStep>> = py.detach(|| {
+            // Rooms 1.. on threads of their own, room 0 on this one (a thread less to start).
+            let (first, rest) = self.rooms.split_first_mut().expect("at least one room");
             std::thread::scope(|s| {
-                let handles: Vec<_> = self
-                    .rooms
+                let handles: Vec<_> = rest
                     .iter_mut()
-                    .zip(&rows)
-                    .zip(&mask)
-                    .map(|((room, row), &go)| {
-                        s.spawn(move || {
-                            go.then(|| {
-                                let physics = room.step_physics(row);
-                                room.render();
-                                physics
-                            })
-                        })
-                    })
+                    .zip(&rows[1..])
+                    .zip(&mask[1..])
+                    .map(|((room, row), &go)| s.spawn(move || step(room, row, go)))
                     .collect();
-                handles.into_iter().map(|h| h.join().expect("a room's step panicked")).collect()
+                let mut results = vec![step(first, &rows[0], mask[0])];
+                results.extend(handles.into_iter().map(|h| h.join().expect("a room's step panicked")));
+                results
             })
         });
         let mut masked = vec![0u8; n * dim * 4];
