@@ -83,7 +83,8 @@ def figures(run_dir, target, twin_share):
             after = [w[2] for w in ws if w[0] - WINDOW >= first[0]]
             level = mean(p for u, _, p in pts if u > first[0])
             f["fade"] = min(after) / level if after and level > 0 else math.nan
-    lo = int(0.9 * target)
+    # Instruments come per 1,000 policy versions: the window that holds the last tenth.
+    lo = int(0.9 * target) // 1000 * 1000
     f.update(decisions.summary(run_dir, lo, target + 1))
     return f
 
