@@ -23,7 +23,7 @@ for arg in "$@"; do
     --no-python) PYTHON=0 ;;
     --quiet) QUIET=1 ;;
     --browser) BROWSER=1 ;;
-    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "setup.sh: unknown option '$arg' (try --help)" >&2; exit 2 ;;
   esac
 done

@@ -3,7 +3,8 @@
 # workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
 # the Python module's tests (pytest, shared/gym/tests). Set-up here includes headless Chromium, in
 # which a test opens the live page.
-# Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config`.
+# Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config` (then the
+# Python tests are left out: run them with `.venv/bin/python -m pytest shared/gym/tests`).
 # The last line sums every test binary's result ("N passed, M failed"), since cargo's own last
 # line belongs to the (empty) doc tests.
 set -euo pipefail
@@ -20,7 +21,8 @@ if [ "$#" = 0 ]; then
   echo "==> pytest shared/gym/tests"
   .venv/bin/python -m pytest -q -p no:cacheprovider shared/gym/tests 2>&1 | tee -a "$log" || status=$?
 fi
-# cargo's "test result: ok. N passed; M failed" lines and pytest's "N passed, M failed in ..." line.
-awk '/^test result:/ || / passed| failed/ && / in [0-9.]+s/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+# cargo's "test result: ok. N passed; M failed" lines and pytest's "N passed, M failed, K errors in
+# ..." line (an error, e.g. a test that cannot be collected, counts as a failure).
+awk '/^test result:/ || / passed| failed| error/ && / in [0-9.]+s/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^(failed|errors?)/) f += $i } }
      END { printf "%d passed, %d failed\n", p, f }' "$log"
 exit "$status"

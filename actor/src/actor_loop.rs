@@ -312,6 +312,9 @@ impl ActorLoop {
     /// (counted, logged) and the actor acts on with the weights it has, which `load_weights` leaves
     /// untouched. Only a failing subscriber port is an error.
     fn take_newest_weights(&mut self) -> Result<()> {
+        // The newest notices first: a blob is judged against what its learner announced, and an
+        // actor that stalled between contributions must not hold a stale announcement.
+        self.read_credits()?;
         // One sample at a time, each released before the next is received: the port lends one
         // sample per publisher, and with several publishers (a restarted learner overlapping its
         // predecessor, a tool) the last to arrive is not necessarily the newest.

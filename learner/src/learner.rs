@@ -83,12 +83,15 @@ pub struct Learner {
 /// With `--resume`: the newest checkpoint in `dir` that loads into `trainer` (weights, Adam state,
 /// all finite), falling back to older ones. None if `dir` holds no checkpoint; an error if it holds
 /// some and none loads — a resume never silently starts over a run that has checkpoints.
-fn resume_from(dir: &std::path::Path, trainer: &mut Trainer, variant: &str) -> Result<Option<Counters>> {
+fn resume_from(dir: &std::path::Path, trainer: &mut Trainer, variant: &str, room_diagonal: f64) -> Result<Option<Counters>> {
     let files = checkpoint::list(dir);
     let mut failures = Vec::new();
     for path in &files {
         let loaded = checkpoint::load(path).map_err(anyhow::Error::from).and_then(|(c, state)| {
             anyhow::ensure!(c.variant == variant, "it is of variant {}, but the config trains {variant}", c.variant);
+            if let Some(why) = c.play.impossible(room_diagonal) {
+                anyhow::bail!("its totals are impossible ({why}: {:?})", c.play);
+            }
             trainer.load_state(&state)?;
             Ok(c)
         });
@@ -130,7 +133,7 @@ impl Learner {
             profile: config.profile.clone(),
             ..Counters::default()
         };
-        if resume && let Some(c) = resume_from(&run_dir::checkpoints(&run_dir), &mut trainer, &counters.variant)? {
+        if resume && let Some(c) = resume_from(&run_dir::checkpoints(&run_dir), &mut trainer, &counters.variant, f64::from(protocol::wire::SliceLimits::new(&config).distance))? {
             counters = c;
         }
         let transport = Transport::open(&config, "learner").context("opening iceoryx2 services")?;
@@ -459,8 +462,11 @@ impl Learner {
         // a resume would load it, so it is never written.
         let room_diagonal = f64::from(protocol::wire::SliceLimits::new(&self.config).distance);
         if let Some(why) = self.state.counters.play.impossible(room_diagonal) {
-            tracing::error!(policy_version = self.policy_version(), totals = ?self.state.counters.play, "not writing a checkpoint whose totals are impossible ({why}); the previous one stays");
-            return Ok(());
+            anyhow::bail!(
+                "the run's totals after update {} are impossible ({why}: {:?}): not checkpointing them; stopping so the run resumes from its last checkpoint",
+                self.policy_version(),
+                self.state.counters.play
+            );
         }
         let state = self.state.trainer.state_to_bytes();
         let keep = self.config.training.keep_checkpoints;

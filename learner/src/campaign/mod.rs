@@ -250,7 +250,7 @@ impl Steps {
         let dir = plan.run_dir(twin);
         anyhow::ensure!(RunState::read(plan, twin).trained(), "c_from: `{}` is not trained yet", from.run);
         let read = |dir: &Path| match from.relative {
-            Some(_) => proposed_relative_c(dir).map(|(v, c)| (v, Some(c))),
+            Some(width) => proposed_relative_c(dir, width).map(|(v, c)| (v, Some(c))),
             None => proposed_c(dir),
         };
         let current = read(&dir).ok().filter(|(v, _)| *v == from.min_policy_version);

@@ -185,6 +185,9 @@ impl LoadedPlan {
             let config = Config::load(&plan.config, &plan.sets_for(run))
                 .map_err(|source| PlanError::Config { path: path.into(), run: run.name.clone(), source })?;
             if let Some(from) = &run.c_from {
+                if from.relative == Some(0) {
+                    return Err(refuse("c_from: relative must be at least 1 update".into()));
+                }
                 let batch_median = config.policy.loss_scale == protocol::config::LossScale::BatchMedian;
                 if from.relative.is_some() != batch_median {
                     return Err(refuse(if batch_median {

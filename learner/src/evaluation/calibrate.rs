@@ -269,7 +269,8 @@ pub fn relative(records: &[Record], width: u64) -> Vec<Record> {
             (k, quantile(&v, 0.5))
         })
         .collect();
-    records.iter().map(|r| Record { loss: r.loss / medians[&key(r)], ..*r }).collect()
+    // A window whose median loss is 0 has no scale to measure in: its losses are left out.
+    records.iter().filter(|r| medians[&key(r)] > 0.0).map(|r| Record { loss: r.loss / medians[&key(r)], ..*r }).collect()
 }
 
 /// Losses of ego-motion steps and of play steps, in record order.
@@ -392,8 +393,11 @@ pub fn proposed_c(run_dir: &Path) -> Result<(u64, Option<f64>)> {
 /// The C a relative calibration (`--relative`, in multiples of the window median) proposes: the
 /// rule's midpoint, or where ego-motion and play losses overlap (as a latent-future model's do) the
 /// half of the rule that can hold — above all but `tail` of the ego-motion losses.
-pub fn proposed_relative_c(run_dir: &Path) -> Result<(u64, f64)> {
+pub fn proposed_relative_c(run_dir: &Path, width: u64) -> Result<(u64, f64)> {
     let path = run_dir.join(run_dir::CALIBRATION_RELATIVE_JSON);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let made_with: Option<u64> = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|j| j["relative"].as_u64());
+    anyhow::ensure!(made_with == Some(width), "{} was made with windows of {made_with:?} updates, not {width}", path.display());
     let (from, proposal) = read_proposal(&path)?;
     let c = proposal["c1"].as_f64().or(proposal["ego_upper"].as_f64());
     Ok((from, c.with_context(|| format!("{}: no ego-motion losses to place C above", path.display()))?))
@@ -547,7 +551,8 @@ mod tests {
         // Relative: overlapping too, so C is placed above 95% of the ego-motion losses (over
         // their window's median 0.45: 0.5 / 0.45 and 0.6 / 0.45, q95 by interpolation).
         calibrate(&CalibrateArgs { relative: Some(10), ..args }).unwrap();
-        let (from, c) = proposed_relative_c(dir.path()).unwrap();
+        let (from, c) = proposed_relative_c(dir.path(), 10).unwrap();
+        assert!(proposed_relative_c(dir.path(), 80).is_err(), "a calibration of another window is not reused");
         assert_eq!(from, 0);
         assert!((c - (0.5 + 0.95 * 0.1) / 0.45).abs() < 1e-9, "{c}");
     }

@@ -262,3 +262,16 @@ def test_the_vector_env_refuses_bad_actions_and_stays_usable():
     envs.close()
     with pytest.raises(RuntimeError, match="closed"):
         envs.step(np.zeros((2, 8), np.float32))
+
+
+def test_the_vector_env_takes_one_seed_a_seed_per_room_or_a_numpy_integer():
+    envs = playroom.PlayroomVectorEnv(2, config=SMOKE)
+    single = playroom.PlayroomEnv(SMOKE)
+    by_int, _ = envs.reset(seed=np.int64(12))
+    by_list, _ = envs.reset(seed=[12, 13])
+    assert np.array_equal(by_int, by_list)
+    assert np.array_equal(by_list[1], single.reset(seed=13)[0])
+    with pytest.raises(ValueError, match="3 seeds for 2 envs"):
+        envs.reset(seed=[1, 2, 3])
+    envs.close()
+    single.close()

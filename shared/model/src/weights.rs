@@ -14,17 +14,17 @@ pub const FORMAT: &str = "playroom-weights-1";
 /// A safetensors file opens with its header's length as a little-endian u64.
 const SAFETENSORS_LEN_BYTES: usize = 8;
 
-/// Whether every little-endian f32 in `bytes` is finite (exponent not all ones, which is NaN or
-/// ±inf). A fold without early exit, so the compiler vectorises it: 2.3-2.8x faster than `all` on an
-/// actor's 0.84 MB of weights, which it checks at every broadcast.
 /// Every f32 finite with |x| ≤ `bound`: on the bits, |x| is the word without its sign, and for
 /// non-negative floats (inf and NaN included, above every finite bound) the order of the bits is
-/// the order of the values.
+/// the order of the values. A fold without early exit, as `all_finite_f32`.
 fn all_within_f32(bytes: &[u8], bound: f32) -> bool {
     let limit = bound.abs().to_bits();
     !bytes.chunks_exact(4).fold(false, |bad, b| bad | (u32::from_le_bytes([b[0], b[1], b[2], b[3]]) & 0x7fff_ffff > limit))
 }
 
+/// Whether every little-endian f32 in `bytes` is finite (exponent not all ones, which is NaN or
+/// ±inf). A fold without early exit, so the compiler vectorises it: 2.3-2.8x faster than `all` on an
+/// actor's 0.84 MB of weights, which it checks at every broadcast.
 fn all_finite_f32(bytes: &[u8]) -> bool {
     const EXPONENT: u32 = 0x7f80_0000;
     !bytes.chunks_exact(4).fold(false, |bad, b| bad | (u32::from_le_bytes([b[0], b[1], b[2], b[3]]) & EXPONENT == EXPONENT))

@@ -74,6 +74,10 @@ pub fn twin_share(twin: &[Point]) -> Option<f64> {
 
 /// Attention of a curious run against its twin's mean share (module docs).
 pub fn against_twin(points: &[Point], twin_share: f64) -> Option<TwinAttention> {
+    // A twin that never played gives no scale: 3 x 0 would call any window attention.
+    if !(twin_share > 0.0) {
+        return None;
+    }
     let means = window_means(points);
     let &(updates, minutes, _) = means.iter().find(|&&(_, _, m)| m >= TWIN_RATIO * twin_share)?;
     let after: Vec<f64> = points.iter().filter(|p| p.0 > updates).filter_map(|p| p.2).collect();
@@ -150,6 +154,7 @@ mod tests {
         assert!((share - 0.07).abs() < 1e-12, "{share}");
         assert!(time_to_attention(&twin).is_some());
         assert_eq!(against_twin(&twin, share), None, "a twin is not 3x itself");
+        assert_eq!(against_twin(&twin, 0.0), None, "a twin that never played gives no scale");
         // The curious run: 7% to 3,000, then 80%; the window (u − 2000, u] reaches 21% at
         // k rows of 80%: 0.8 k + 0.07 (2000 − k) ≥ 420 first at k = 384.
         let held = against_twin(&run(|u| if u > 3000 { 0.8 } else { 0.07 }), share).unwrap();

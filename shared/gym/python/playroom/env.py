@@ -39,7 +39,7 @@ def config_path(config):
 
 
 def _toml_value(v):
-    if isinstance(v, bool):
+    if isinstance(v, (bool, np.bool_)):
         return "true" if v else "false"
     if isinstance(v, (int, float, np.integer, np.floating)):
         return repr(v.item() if hasattr(v, "item") else v)
@@ -117,6 +117,8 @@ class PlayroomEnv(gym.Env):
         return np.frombuffer(self._room.frame(), np.uint8).reshape(self._shape).copy()
 
     def reset(self, *, seed=None, options=None):
+        if isinstance(seed, np.integer):
+            seed = int(seed)
         super().reset(seed=seed)
         if seed is not None:
             self._room.reset(int(seed) % 2**64)
@@ -182,7 +184,10 @@ class PlayroomVectorEnv(VectorEnv):
         }
 
     def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
+        if isinstance(seed, np.integer):
+            seed = int(seed)
+        # Gymnasium seeds its own generator from an int only; a list seeds the rooms alone.
+        super().reset(seed=seed if isinstance(seed, int) else None)
         if seed is None:
             seeds = [int(s) for s in self.np_random.integers(2**63, size=self.num_envs)]
         elif isinstance(seed, int):
