@@ -44,6 +44,19 @@ impl Drop for Launched {
     }
 }
 
+/// A smoke run of a learner and `ACTORS` actors on its own service prefix, going: the launcher
+/// (stopped when dropped) and its children's pids once 10 updates are done.
+fn start(run: &Path, prefix: &str, sets: &[&str]) -> (Launched, Vec<u32>) {
+    let launcher = Launched(launch(run, prefix, sets));
+    wait_for(LONG, "10 updates", || metrics(run).len() >= 10);
+    wait_for(LONG, "the learner and 4 actors", || child_pids(launcher.0.id()).len() == 1 + ACTORS as usize);
+    let pids = child_pids(launcher.0.id());
+    (launcher, pids)
+}
+
+/// Actors of a hostile test's run.
+const ACTORS: u32 = 4;
+
 /// The launcher's children (learner and actors) as sorted pids: unchanged means none died.
 fn child_pids(launcher: u32) -> Vec<u32> {
     let mut pids: Vec<u32> = children(launcher).into_iter().map(|(p, _)| p).collect();

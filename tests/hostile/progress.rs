@@ -7,10 +7,9 @@ use std::time::{Duration, Instant};
 
 use protocol::transport::Transport;
 
-use super::{assert_no_crash, child_pids, run_config, Launched, LONG};
+use super::{assert_no_crash, child_pids, run_config, start, ACTORS, LONG};
 use crate::util::*;
 
-const ACTORS: u32 = 4;
 
 #[test]
 fn a_second_progress_publisher_ends_no_actor() {
@@ -18,10 +17,7 @@ fn a_second_progress_publisher_ends_no_actor() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let prefix = "it-hostile-progress";
-    let launcher = Launched(launch(&run, prefix, &[]));
-    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
-    wait_for(LONG, "the learner and 4 actors", || child_pids(launcher.0.id()).len() == 1 + ACTORS as usize);
-    let pids = child_pids(launcher.0.id());
+    let (launcher, pids) = start(&run, prefix, &[]);
 
     let config = run_config(prefix);
     let transport = Transport::open(&config, "hostile-progress").expect("a second progress publisher fits the service");

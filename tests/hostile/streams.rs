@@ -10,11 +10,10 @@ use std::time::{Duration, Instant};
 use protocol::transport::Transport;
 use protocol::wire::{HistorySlice, SliceLayout, SliceLimits};
 
-use super::{assert_no_crash, child_pids, run_config, Launched, LONG};
+use super::{assert_no_crash, child_pids, run_config, start, ACTORS, LONG};
 use super::slices::plausible;
 use crate::util::*;
 
-const ACTORS: u32 = 4;
 
 fn last(run: &std::path::Path, column: &str) -> f64 {
     super::slices::column_values(run, column).last().copied().unwrap_or(0.0)
@@ -26,10 +25,7 @@ fn a_counter_jump_leaves_the_metrics_and_the_checkpoints_in_range() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let prefix = "it-hostile-jump";
-    let launcher = Launched(launch(&run, prefix, &["training.checkpoint_every=5"]));
-    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
-    wait_for(LONG, "the learner and 4 actors", || child_pids(launcher.0.id()).len() == 1 + ACTORS as usize);
-    let pids = child_pids(launcher.0.id());
+    let (launcher, pids) = start(&run, prefix, &["training.checkpoint_every=5"]);
 
     let config = run_config(prefix);
     let (layout, limits) = (SliceLayout::new(&config), SliceLimits::new(&config));
@@ -90,10 +86,7 @@ fn a_second_writer_in_a_live_actors_stream_is_refused_and_the_real_one_trained_o
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let prefix = "it-hostile-writer";
-    let launcher = Launched(launch(&run, prefix, &[]));
-    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
-    wait_for(LONG, "the learner and 4 actors", || child_pids(launcher.0.id()).len() == 1 + ACTORS as usize);
-    let pids = child_pids(launcher.0.id());
+    let (launcher, pids) = start(&run, prefix, &[]);
 
     let config = run_config(prefix);
     let layout = SliceLayout::new(&config);

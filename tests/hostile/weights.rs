@@ -8,10 +8,9 @@ use model::Models;
 use protocol::transport::Transport;
 use tch::Device;
 
-use super::{assert_no_crash, child_pids, run_config, Launched, LONG};
+use super::{assert_no_crash, child_pids, run_config, start, ACTORS, LONG};
 use crate::util::*;
 
-const ACTORS: u32 = 4;
 /// An incarnation no learner has: actors take it for a new learner's, so nothing spares a blob the checks.
 const HOSTILE_INCARNATION: u64 = 0x4057_11e0_0bad_b10b;
 /// Far above the learner's, so no blob is ignored as old.
@@ -44,10 +43,7 @@ fn bad_weight_blobs_are_refused_by_every_actor_and_the_run_goes_on() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let prefix = "it-hostile-weights";
-    let mut launcher = Launched(launch(&run, prefix, &[]));
-    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
-    wait_for(LONG, "the learner and 4 actors", || child_pids(launcher.0.id()).len() == 1 + ACTORS as usize);
-    let pids = child_pids(launcher.0.id());
+    let (mut launcher, pids) = start(&run, prefix, &[]);
 
     // Blobs built from real weights of this run's shapes: the NaN one passes every check but the last.
     let config = run_config(prefix);
@@ -127,10 +123,7 @@ fn a_blob_from_the_future_or_beyond_any_trained_weight_is_refused_and_actors_fol
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let prefix = "it-hostile-future";
-    let launcher = Launched(launch(&run, prefix, &[]));
-    wait_for(LONG, "10 updates", || metrics(&run).len() >= 10);
-    wait_for(LONG, "the learner and 4 actors", || child_pids(launcher.0.id()).len() == 1 + ACTORS as usize);
-    let pids = child_pids(launcher.0.id());
+    let (launcher, pids) = start(&run, prefix, &[]);
 
     let config = run_config(prefix);
     let transport = Transport::open(&config, "hostile-future").unwrap();

@@ -35,6 +35,16 @@ fn new_playroom(config: &Config, seed: u64) -> PyResult<Playroom> {
     Playroom::new(&config.playroom, seed, None).map_err(|e| PyRuntimeError::new_err(format!("cannot build the playroom: {}", chain(&e))))
 }
 
+/// 2 + 6 × n_objects.
+fn action_dim(config: &Config) -> usize {
+    protocol::wire::ActionLayout::new(config.playroom.n_objects).dim()
+}
+
+/// (height, width) of a frame.
+fn image_shape(config: &Config) -> (usize, usize) {
+    (config.playroom.image_height as usize, config.playroom.image_width as usize)
+}
+
 /// Why `action` cannot be stepped, if it cannot.
 fn check_action(action: &[f32], dim: usize) -> Result<(), String> {
     if action.len() != dim {
@@ -125,13 +135,13 @@ impl Room {
 
     #[getter]
     fn action_dim(&self) -> usize {
-        protocol::wire::ActionLayout::new(self.config.playroom.n_objects).dim()
+        action_dim(&self.config)
     }
 
     /// (height, width) of a frame.
     #[getter]
     fn image_shape(&self) -> (usize, usize) {
-        (self.config.playroom.image_height as usize, self.config.playroom.image_width as usize)
+        image_shape(&self.config)
     }
 
     /// Free the renderer and the physics; any later call but `close` raises.
@@ -185,7 +195,7 @@ impl Rooms {
     /// little-endian bytes). Returns the masked actions (bytes, same layout) and which scenes ended.
     fn step(&mut self, py: Python<'_>, actions: &[u8], mask: Vec<bool>) -> PyResult<(Vec<u8>, Vec<bool>)> {
         self.check_open()?;
-        let (n, dim) = (self.rooms.len(), protocol::wire::ActionLayout::new(self.config.playroom.n_objects).dim());
+        let (n, dim) = (self.rooms.len(), action_dim(&self.config));
         if actions.len() != n * dim * 4 || mask.len() != n {
             return Err(PyValueError::new_err(format!("actions must be {n} x {dim} float32 and the mask {n} booleans")));
         }
@@ -247,12 +257,12 @@ impl Rooms {
 
     #[getter]
     fn action_dim(&self) -> usize {
-        protocol::wire::ActionLayout::new(self.config.playroom.n_objects).dim()
+        action_dim(&self.config)
     }
 
     #[getter]
     fn image_shape(&self) -> (usize, usize) {
-        (self.config.playroom.image_height as usize, self.config.playroom.image_width as usize)
+        image_shape(&self.config)
     }
 
     fn close(&mut self) {
