@@ -64,7 +64,7 @@ def bench(path):
 
 def svg(path, runs, random):
     """A log-log figure, written by hand so the venv needs no plotting library for one figure."""
-    w, h, left, right, top, bottom = 560, 380, 70, 150, 20, 50
+    w, h, left, right, top, bottom = 640, 380, 70, 200, 20, 50
     x0, x1, y0, y1 = math.log10(1.5), math.log10(40), math.log10(0.001), math.log10(1.0)
     px = lambda f: left + (math.log10(f) - x0) / (x1 - x0) * (w - left - right)  # noqa: E731
     py = lambda s: h - bottom - (math.log10(max(s, 0.001)) - y0) / (y1 - y0) * (h - top - bottom)  # noqa: E731
@@ -99,9 +99,9 @@ def svg(path, runs, random):
             dash = ' stroke-dasharray="2 2"' if name == "random" else ""
             out.append(f'<polyline points="{d}" fill="none" stroke="{COLORS[name]}" stroke-width="2"{dash}/>')
         label = {"random": "random policy, 40 rooms", "ID-SP": "ID-SP (curious)", "ID-RP": "ID-RP (random twin)"}[name]
-        y = top + 20 + 18 * i
-        out.append(f'<line x1="{w - right + 4}" y1="{py(1.0) + y - 4:.1f}" x2="{w - right + 20}" y2="{py(1.0) + y - 4:.1f}" stroke="{COLORS[name]}" stroke-width="2"/>')
-        out.append(f'<text x="{w - right + 24}" y="{py(1.0) + y:.1f}">{label}</text>')
+        y = py(0.02) + 18 * i  # below the goal's and the paper's labels
+        out.append(f'<line x1="{w - right + 4}" y1="{y - 4:.1f}" x2="{w - right + 20}" y2="{y - 4:.1f}" stroke="{COLORS[name]}" stroke-width="2"/>')
+        out.append(f'<text x="{w - right + 24}" y="{y:.1f}">{label}</text>')
     out.append("</svg>")
     with open(path, "w") as f:
         f.write("\n".join(out) + "\n")
