@@ -166,8 +166,10 @@ def test_the_vector_env_resets_a_room_on_the_step_after_its_scene_ended():
     assert not truncated.any() and (rewards == 0).all()
     assert (infos["masked_action"] == 0).all(), "the action of a resetting room is not stepped"
     assert not np.array_equal(obs[0], first), "a new scene, not the seed's first again"
-    obs, rewards, terminated, truncated, infos = envs.step(actions)
-    assert not truncated.any() and (infos["masked_action"][:, :2] == actions[:, :2]).all(), "stepped again"
+    yaw = np.zeros_like(actions)
+    yaw[:, 1] = 0.5  # a turn is never blocked, so a stepped room's masked action keeps it
+    obs, rewards, terminated, truncated, infos = envs.step(yaw)
+    assert not truncated.any() and (infos["masked_action"][:, 1] == 0.5).all(), "both rooms stepped again"
     envs.close()
     single.close()
 
