@@ -1,7 +1,7 @@
 //! `playroom._room`: the playroom of `shared/room` for Python. One [`Room`] is one playroom, the
-//! one our actors step; [`Rooms`] steps many of them at once on threads, outside the GIL. The
-//! Gymnasium classes around them are Python (`python/playroom/env.py`); this module only moves
-//! frames, actions and ground truth across, with the checks an actor makes.
+//! one our actors step; [`Rooms`] steps many of them at once on long-lived threads (`pool`),
+//! outside the GIL. The Gymnasium classes around them are Python (`python/playroom/env.py`); this
+//! module only moves frames, actions and ground truth across, with the checks an actor makes.
 //!
 //! An action is refused (ValueError, nothing stepped) if it has the wrong length or a non-finite
 //! value; values outside [−1, 1] are clipped, as the playroom clips an actor's.
@@ -13,6 +13,9 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use room::playroom::Playroom;
+
+mod pool;
+use pool::{Broken, Pool};
 
 /// The resolved config of `path` with `overrides` (`section.key=value`), refused with the message
 /// our command-line tools print for the same mistake.
@@ -155,13 +158,18 @@ impl Room {
     }
 }
 
-/// Many playrooms, stepped together on one thread each, outside the GIL.
+/// Many playrooms, stepped together on long-lived threads (one share of them per core), outside
+/// the GIL.
 #[pyclass(module = "playroom._room")]
 pub struct Rooms {
     config: Config,
-    rooms: Vec<Playroom>,
+    /// None once closed.
+    pool: Option<Pool>,
     over: Vec<bool>,
-    closed: bool,
+}
+
+fn broken(b: Broken) -> PyErr {
+    PyRuntimeError::new_err(format!("room {}: its step panicked; close these rooms", b.0))
 }
 
 #[pymethods]
@@ -175,18 +183,22 @@ impl Rooms {
         }
         let config = load_config(config, overrides)?;
         let rooms = seeds.iter().map(|&s| new_playroom(&config, s)).collect::<PyResult<Vec<_>>>()?;
-        Ok(Rooms { over: vec![false; rooms.len()], config, rooms, closed: false })
+        Ok(Rooms { over: vec![false; rooms.len()], config, pool: Some(Pool::new(rooms)) })
     }
 
     /// Room `i` starts a new scene: the first drawn from `seed`, or its next one.
     #[pyo3(signature = (i, seed = None))]
     fn reset(&mut self, i: usize, seed: Option<u64>) -> PyResult<()> {
-        self.check_open()?;
-        let room = self.rooms.get_mut(i).ok_or_else(|| PyValueError::new_err(format!("no room {i}")))?;
+        let pool = self.live()?;
+        if i >= pool.len() {
+            return Err(PyValueError::new_err(format!("no room {i}")));
+        }
+        let mut room = pool.room(i).map_err(broken)?;
         match seed {
             Some(seed) => room.reseed(seed),
             None => room.reset(),
         }
+        drop(room);
         self.over[i] = false;
         Ok(())
     }
@@ -194,8 +206,7 @@ impl Rooms {
     /// Step every room whose mask entry is true with its row of `actions` (n x action_dim f32,
     /// little-endian bytes). Returns the masked actions (bytes, same layout) and which scenes ended.
     fn step(&mut self, py: Python<'_>, actions: &[u8], mask: Vec<bool>) -> PyResult<(Vec<u8>, Vec<bool>)> {
-        self.check_open()?;
-        let (n, dim) = (self.rooms.len(), action_dim(&self.config));
+        let (n, dim) = (self.live()?.len(), action_dim(&self.config));
         if actions.len() != n * dim * 4 || mask.len() != n {
             return Err(PyValueError::new_err(format!("actions must be {n} x {dim} float32 and the mask {n} booleans")));
         }
@@ -206,28 +217,8 @@ impl Rooms {
                 return Err(PyRuntimeError::new_err(format!("room {i}: its scene is over: reset it before stepping it again")));
             }
         }
-        let step = |room: &mut Playroom, row: &[f32], go: bool| {
-            go.then(|| {
-                let physics = room.step_physics(row);
-                room.render();
-                physics
-            })
-        };
-        let results: Vec<Option<room::playroom::PhysicsStep>> = py.detach(|| {
-            // Rooms 1.. on threads of their own, room 0 on this one (a thread less to start).
-            let (first, rest) = self.rooms.split_first_mut().expect("at least one room");
-            std::thread::scope(|s| {
-                let handles: Vec<_> = rest
-                    .iter_mut()
-                    .zip(&rows[1..])
-                    .zip(&mask[1..])
-                    .map(|((room, row), &go)| s.spawn(move || step(room, row, go)))
-                    .collect();
-                let mut results = vec![step(first, &rows[0], mask[0])];
-                results.extend(handles.into_iter().map(|h| h.join().expect("a room's step panicked")));
-                results
-            })
-        });
+        let pool = self.live()?;
+        let results = py.detach(|| pool.step(rows, mask)).map_err(broken)?;
         let mut masked = vec![0u8; n * dim * 4];
         let mut ended = vec![false; n];
         for (i, r) in results.into_iter().enumerate() {
@@ -244,14 +235,18 @@ impl Rooms {
 
     /// Every room's frame, n x height x width x 3 bytes.
     fn frames<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        self.check_open()?;
-        Ok(PyBytes::new(py, &self.rooms.iter().flat_map(|r| r.frame().iter().copied()).collect::<Vec<u8>>()))
+        let pool = self.live()?;
+        let mut all = Vec::new();
+        for i in 0..pool.len() {
+            all.extend_from_slice(pool.room(i).map_err(broken)?.frame());
+        }
+        Ok(PyBytes::new(py, &all))
     }
 
     /// Every room's ground truth, as one JSON list.
     fn truths(&self) -> PyResult<String> {
-        self.check_open()?;
-        let all: Vec<_> = self.rooms.iter().map(|r| *r.ground_truth()).collect();
+        let pool = self.live()?;
+        let all = (0..pool.len()).map(|i| Ok(*pool.room(i).map_err(broken)?.ground_truth())).collect::<PyResult<Vec<_>>>()?;
         Ok(serde_json::to_string(&all).expect("ground truth serialises"))
     }
 
@@ -265,15 +260,15 @@ impl Rooms {
         image_shape(&self.config)
     }
 
+    /// Stop the threads and free the rooms; any later call but `close` raises.
     fn close(&mut self) {
-        self.rooms.clear();
-        self.closed = true;
+        self.pool = None;
     }
 }
 
 impl Rooms {
-    fn check_open(&self) -> PyResult<()> {
-        if self.closed { Err(PyRuntimeError::new_err("these rooms are closed")) } else { Ok(()) }
+    fn live(&self) -> PyResult<&Pool> {
+        self.pool.as_ref().ok_or_else(|| PyRuntimeError::new_err("these rooms are closed"))
     }
 }
 
