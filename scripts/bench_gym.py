@@ -35,6 +35,7 @@ def main():
     ap.add_argument("--config", default="configs/cpu.toml")
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--json")
+    ap.add_argument("--rust-json", help="`actor bench --json` of the same run: its env_steps_per_s_cpu is the Rust baseline")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     out = {}
@@ -69,6 +70,10 @@ def main():
     out["env_steps_per_s"] = rate(env_step, args.seconds)
     env.close()
     out["env_over_room"] = out["env_steps_per_s"] / out["room_steps_per_s"]
+    if args.rust_json:
+        with open(args.rust_json) as f:
+            out["rust_env_steps_per_s"] = json.load(f)["env_steps_per_s_cpu"]
+        out["env_over_rust"] = out["env_steps_per_s"] / out["rust_env_steps_per_s"]
 
     for n in (1, 2, 4, 8):
         envs = playroom.PlayroomVectorEnv(n, config=args.config)
@@ -87,6 +92,8 @@ def main():
     print(f"{'what':<24} {'steps/s':>10} {'ratio':>8}")
     print(f"{'playroom alone':<24} {out['room_steps_per_s']:>10.0f} {'1.00':>8}")
     print(f"{'PlayroomEnv':<24} {out['env_steps_per_s']:>10.0f} {out['env_over_room']:>8.2f}  (of the playroom alone)")
+    if "rust_env_steps_per_s" in out:
+        print(f"{'actor bench (Rust)':<24} {out['rust_env_steps_per_s']:>10.0f} {out['env_over_rust']:>8.2f}  (PlayroomEnv over it)")
     for n in (1, 2, 4, 8):
         print(f"{f'PlayroomVectorEnv, {n}':<24} {out[f'vector_{n}_steps_per_s']:>10.0f} {out[f'vector_{n}_over_env']:>8.2f}  (of one PlayroomEnv)")
     if args.json:
