@@ -90,7 +90,8 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
         let mut sets = plan.plan.sets_for(run);
         if !state.trained()
             && let Some(from) = &run.c_from {
-                sets.push(format!("policy.loss_bins=[{}]", steps.calibrated_c(&plan, from)?));
+                let c = steps.calibrated_c(&plan, from)?;
+                sets.push(format!("policy.loss_bins=[{}]", loss_bins(c, from.edges)));
             }
         if let Some(source) = run.continues.as_deref().and_then(|name| plan.run(name))
             && state.done == 0 {
@@ -145,6 +146,14 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     }
     print!("{}", progress::table(&states()));
     evaluations_failed(&failed)
+}
+
+/// The `policy.loss_bins` list for a calibrated C: C itself, or with three edges C times the
+/// paper's two-object spread.
+fn loss_bins(c: f64, edges: usize) -> String {
+    use crate::evaluation::calibrate::PAPER_SPREAD;
+    let bins: Vec<f64> = if edges == 3 { PAPER_SPREAD.iter().map(|k| k * c).collect() } else { vec![c] };
+    bins.iter().map(|b| b.to_string()).collect::<Vec<_>>().join(", ")
 }
 
 fn stopped(states: &[RunState], failed: &[String]) -> Result<()> {
@@ -375,6 +384,20 @@ impl Steps {
                 signalled = true;
             }
             std::thread::sleep(Duration::from_millis(250));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::loss_bins;
+
+    #[test]
+    fn three_edges_spread_the_calibrated_c_as_the_paper_spread_its_two_object_bins() {
+        assert_eq!(loss_bins(0.3, 1), "0.3");
+        let bins: Vec<f64> = loss_bins(0.28, 3).split(", ").map(|b| b.parse().unwrap()).collect();
+        for (b, paper) in bins.iter().zip([0.28, 0.44, 0.59]) {
+            assert!((b - paper).abs() < 1e-12, "{bins:?}");
         }
     }
 }

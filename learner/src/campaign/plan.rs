@@ -23,6 +23,7 @@
 //! c_from = { run = "LF-SP-random-twin", min_policy_version = 1000 }
 //! # or, C in batch medians: set = ["policy.loss_scale=\"batch_median\""] and
 //! # c_from = { run = "LF-SP-random-twin", min_policy_version = 1000, relative = 80 }
+//! # three bins, the rule's C times the paper's two-object spread: add `edges = 3`
 //!
 //! [[run]]                          # an earlier run trained on, in a directory of its own
 //! name = "ID-SP-s0-40k"
@@ -100,6 +101,14 @@ pub struct CFrom {
     /// and play losses overlap, take C above all but 5% of the ego-motion losses.
     #[serde(default)]
     pub relative: Option<u64>,
+    /// How many loss bins: 1 (C = the rule's threshold) or 3 (that threshold times the paper's
+    /// two-object spread {0.28, 0.44, 0.59} / 0.28, for runs with two objects).
+    #[serde(default = "one")]
+    pub edges: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 fn yes() -> bool {
@@ -187,6 +196,9 @@ impl LoadedPlan {
             if let Some(from) = &run.c_from {
                 if from.relative == Some(0) {
                     return Err(refuse("c_from: relative must be at least 1 update".into()));
+                }
+                if ![1, 3].contains(&from.edges) {
+                    return Err(refuse(format!("c_from: edges must be 1 or 3 (the paper's two-object spread), got {}", from.edges)));
                 }
                 let batch_median = config.policy.loss_scale == protocol::config::LossScale::BatchMedian;
                 if from.relative.is_some() != batch_median {
@@ -287,6 +299,11 @@ mod tests {
         let (_dir, path) = write_plan(&body);
         let plan = LoadedPlan::load(&path).unwrap();
         assert_eq!(plan.plan.runs[1].c_from.as_ref().unwrap().relative, Some(80));
+        assert_eq!(plan.plan.runs[1].c_from.as_ref().unwrap().edges, 1, "one bin unless asked");
+        // Three bins, for two objects.
+        let body = format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 2, edges = 3 }}\n");
+        let (_dir, path) = write_plan(&body);
+        assert_eq!(LoadedPlan::load(&path).unwrap().plan.runs[1].c_from.as_ref().unwrap().edges, 3);
     }
 
     const LONG: &str = "[[run]]\nname = \"long\"\nvariant = \"ID-SP\"\nseed = 1\nupdates = 40\ncontinues = \"ID-SP-s1\"\ntable = false\n";
@@ -320,6 +337,7 @@ mod tests {
             (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\" }}\n") as &str, "min_policy_version"),
             (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0, relative = 80 }}\n") as &str, "set policy.loss_scale"),
             (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_scale=\\\"batch_median\\\"\"]\n") as &str, "add `relative"),
+            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0, edges = 2 }}\n") as &str, "edges must be 1 or 3"),
             (&format!("{RUN}continues = \"later\"\n") as &str, "continues: `later` is not an earlier run"),
             (&format!("{RUN}{}", LONG.replace("seed = 1", "seed = 2")) as &str, "keeps its variant and seed"),
             (&format!("{RUN}{}", LONG.replace("updates = 40", "updates = 20")) as &str, "must be more than `ID-SP-s1`'s 20"),

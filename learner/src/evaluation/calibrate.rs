@@ -19,7 +19,7 @@ use protocol::wire::{HistorySlice, SliceHeader, SliceLayout};
 use crate::run_dir::{self, LossRow};
 
 /// The paper's 2-object ID-SP bins {0.28, 0.44, 0.59} as multiples of their first: how |C| = 3 spreads.
-const PAPER_SPREAD: [f64; 3] = [1.0, 0.44 / 0.28, 0.59 / 0.28];
+pub const PAPER_SPREAD: [f64; 3] = [1.0, 0.44 / 0.28, 0.59 / 0.28];
 
 /// `losses.csv` of a run directory, appended to (a resumed run continues it).
 pub struct LossLog {
