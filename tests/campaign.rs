@@ -144,7 +144,8 @@ fn a_run_with_c_from_trains_with_the_c_its_twin_proposes_or_says_why_not() {
     .unwrap();
     let (code, out) = output(&mut campaign(&path, &[]));
     let twin = dir.path().join("campaign/twin");
-    let (from, c) = learner::evaluation::calibrate::proposed_c(&twin).unwrap_or_else(|e| panic!("the campaign calibrates the twin: {e:#}\n{out}"));
+    let (from, c) =
+        learner::evaluation::calibrate::proposed_c(&twin).unwrap_or_else(|e| panic!("the campaign calibrates the twin: {e:#}\n{out}"));
     assert_eq!(from, 5, "read from the plan's min_policy_version on");
     match c {
         Some(c) => {

@@ -118,7 +118,10 @@ fn resuming_with_a_different_config_is_refused_naming_the_field() {
     let cfg = smoke_config();
     let (cfg, rd) = (cfg.to_str().unwrap(), run_dir.to_str().unwrap());
     for sub in ["run", "launch"] {
-        let (code, text) = run("learner", &[sub, "--config", cfg, "--run-dir", rd, "--resume", "--set", "model.variant=ID-RP", "--set", "policy.beta=2.5"]);
+        let (code, text) = run(
+            "learner",
+            &[sub, "--config", cfg, "--run-dir", rd, "--resume", "--set", "model.variant=ID-RP", "--set", "policy.beta=2.5"],
+        );
         assert_eq!(code, 2, "learner {sub}: {text}");
         assert!(text.contains("model.variant: \"ID-SP\" -> \"ID-RP\""), "learner {sub} should name model.variant: {text}");
         assert!(text.contains("policy.beta: ") && text.contains("-> 2.5"), "learner {sub} should name policy.beta: {text}");
@@ -135,10 +138,16 @@ fn a_fresh_start_moves_the_old_run_aside_intact() {
     old_run(&run_dir);
     let before = snapshot(&run_dir);
     let mut learner = command("learner")
-        .args(["run", "--fresh", "--config"]).arg(smoke_config()).arg("--run-dir").arg(&run_dir)
+        .args(["run", "--fresh", "--config"])
+        .arg(smoke_config())
+        .arg("--run-dir")
+        .arg(&run_dir)
         .args(["--set", "transport.service_prefix=\"it-cli-fresh\""])
-        .stdin(std::process::Stdio::null()).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped())
-        .spawn().unwrap();
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     // metrics.csv is opened once the learner is on iceoryx2 (and stops cleanly on SIGTERM).
     wait_for(Duration::from_secs(120), "the new run's metrics.csv", || run_dir.join("metrics.csv").exists() && run_dir.join("tb").exists());
     signal(learner.id(), "TERM");
@@ -146,8 +155,12 @@ fn a_fresh_start_moves_the_old_run_aside_intact() {
     let mut text = String::new();
     std::io::Read::read_to_string(&mut learner.stderr.take().unwrap(), &mut text).unwrap();
 
-    let aside: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.path())
-        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run.replaced-")).collect();
+    let aside: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run.replaced-"))
+        .collect();
     assert_eq!(aside.len(), 1, "one copy moved aside: {aside:?}");
     assert!(text.contains(&format!("aside to {}", aside[0].display())), "says where the old run went: {text}");
     assert_eq!(snapshot(&aside[0]), before, "the old run moved aside is intact");
@@ -168,10 +181,7 @@ fn an_unreadable_file_is_named_with_its_cause_once() {
     let dir = tempfile::tempdir().unwrap();
     let missing_run = dir.path().join("run");
     let missing_plan = dir.path().join("plan.toml");
-    for args in [
-        vec!["validate", "--run-dir", missing_run.to_str().unwrap()],
-        vec!["campaign", "--plan", missing_plan.to_str().unwrap()],
-    ] {
+    for args in [vec!["validate", "--run-dir", missing_run.to_str().unwrap()], vec!["campaign", "--plan", missing_plan.to_str().unwrap()]] {
         let (code, text) = run("learner", &args);
         assert_eq!(code, 2, "{args:?}: {text}");
         assert!(text.contains(dir.path().to_str().unwrap()), "names the file: {text}");
@@ -197,7 +207,10 @@ fn an_unreadable_file_is_named_with_its_cause_once() {
 #[test]
 fn set_up_without_room_for_the_venv_says_so_before_starting_it() {
     if !std::process::Command::new("unshare").args(["--mount", "true"]).status().is_ok_and(|s| s.success()) {
-        return missing_prerequisite("set_up_without_room_for_the_venv_says_so_before_starting_it", "unshare --mount (root) mounts the small disk");
+        return missing_prerequisite(
+            "set_up_without_room_for_the_venv_says_so_before_starting_it",
+            "unshare --mount (root) mounts the small disk",
+        );
     }
     let dir = tempfile::tempdir().unwrap();
     let small = dir.path().display().to_string();

@@ -74,7 +74,9 @@ fn actors_that_keep_dying_at_start_are_given_up_and_the_run_stops() {
     assert!(!status.success(), "the launcher exited with {status} although no actor could start:\n{text}");
     for k in 0..4 {
         let log_file = run.join("logs").join(format!("actor-{k}.log"));
-        let line = text.lines().find(|l| l.contains(&format!("gave up on actor-{k}:")))
+        let line = text
+            .lines()
+            .find(|l| l.contains(&format!("gave up on actor-{k}:")))
             .unwrap_or_else(|| panic!("no line gives up on actor-{k}:\n{text}"));
         assert!(line.contains("exit status") && line.contains(&log_file.display().to_string()), "names the status and the log: {line}");
         let actor_log = std::fs::read_to_string(&log_file).unwrap();
@@ -110,8 +112,12 @@ fn a_fresh_launch_moves_the_old_run_aside_and_writes_owner_only_files() {
     let text = stderr.join().unwrap();
     assert!(status.success(), "launch --fresh exited with {status}:\n{text}\nlearner log:\n{}", log(&run, "learner"));
 
-    let aside: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.path())
-        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run.replaced-")).collect();
+    let aside: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run.replaced-"))
+        .collect();
     assert_eq!(aside.len(), 1, "one copy moved aside: {aside:?}");
     assert!(text.contains(&format!("aside to {}", aside[0].display())), "says where the old run went:\n{text}");
     assert_eq!(snapshot(&aside[0]), before, "the old run moved aside is intact");
@@ -134,11 +140,17 @@ fn playroom_umask_chooses_another_mask() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let mut learner = command("learner")
-        .args(["run", "--config"]).arg(smoke_config()).arg("--run-dir").arg(&run)
+        .args(["run", "--config"])
+        .arg(smoke_config())
+        .arg("--run-dir")
+        .arg(&run)
         .args(["--set", "transport.service_prefix=\"it-umask\""])
         .env("PLAYROOM_UMASK", "022")
-        .stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null())
-        .spawn().unwrap();
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     // metrics.csv is opened once the learner is on iceoryx2, which stops it cleanly on SIGTERM.
     wait_for(LONG, "the learner's metrics.csv", || run.join("metrics.csv").exists());
     signal(learner.id(), "TERM");

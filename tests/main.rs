@@ -5,8 +5,8 @@
 mod campaign;
 mod cli;
 mod fixture;
-mod launcher;
 mod hostile;
+mod launcher;
 mod network;
 mod processes;
 mod transport;

@@ -89,7 +89,9 @@ fn launch_on(ns: &Netns, run_dir: &Path, args: &[String]) -> Child {
     let envs: Vec<_> = c.get_envs().map(|(k, v)| (k.to_owned(), v.map(|v| v.to_owned()))).collect();
     let mut cmd = Command::new("ip");
     cmd.current_dir(root()).args(["netns", "exec", &ns.name, "unshare", "--mount", "--propagation", "private", "sh", "-c"]);
-    cmd.arg("mount -t tmpfs playroom-shm /dev/shm && mkdir -p /tmp/iceoryx2 && mount -t tmpfs playroom-iox /tmp/iceoryx2 && exec \"$0\" \"$@\"");
+    cmd.arg(
+        "mount -t tmpfs playroom-shm /dev/shm && mkdir -p /tmp/iceoryx2 && mount -t tmpfs playroom-iox /tmp/iceoryx2 && exec \"$0\" \"$@\"",
+    );
     cmd.arg(program).arg("launch").arg("--config").arg(smoke_config()).arg("--run-dir").arg(run_dir).args(args);
     for (k, v) in envs {
         if let Some(v) = v {
@@ -130,19 +132,24 @@ fn joined(run: &Path, actor: u64) -> usize {
 #[test]
 fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor_and_bridge() {
     if let Some(why) = namespaces_unavailable() {
-        return missing_prerequisite("two_actor_hosts_train_a_learner_host_through_zenoh", &format!("{why}; run scripts/netns_test.sh as root"));
+        return missing_prerequisite(
+            "two_actor_hosts_train_a_learner_host_through_zenoh",
+            &format!("{why}; run scripts/netns_test.sh as root"),
+        );
     }
     let _serial = serial();
     let tag = format!("{}", std::process::id() % 10_000);
     let (hub, hosts) = topology(&tag, 2);
     let dir = tempfile::tempdir().unwrap();
-    let common = ["--set".to_string(), "training.actors=2".to_string(), "--set".to_string(), "transport.service_prefix=\"it-net\"".to_string()];
+    let common =
+        ["--set".to_string(), "training.actors=2".to_string(), "--set".to_string(), "transport.service_prefix=\"it-net\"".to_string()];
     // The learner host listens on its veth addresses, so it must check who connects: only the
     // users of its dictionary file may (a listener off loopback without it is refused).
     let users = dir.path().join("users.txt");
     std::fs::write(&users, "actor-host:netns-s3cret\n").unwrap();
     let learner_run = dir.path().join("learner");
-    let mut learner_args = vec!["--local-actors".into(), "0".into(), "--listen".into(), "tcp/10.213.1.1:7447".into(), "tcp/10.213.2.1:7447".into()];
+    let mut learner_args =
+        vec!["--local-actors".into(), "0".into(), "--listen".into(), "tcp/10.213.1.1:7447".into(), "tcp/10.213.2.1:7447".into()];
     learner_args.extend(common.clone());
     learner_args.extend(["--set".into(), format!("network.auth_dictionary_file=\"{}\"", users.display())]);
     let mut launchers = vec![launch_on(&hub, &learner_run, &learner_args)];
@@ -182,18 +189,30 @@ fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor
         let _ = notifier.notify();
         metrics(&learner_run).len() >= before + 20 && knocking.elapsed() >= Duration::from_secs(10)
     });
-    assert!(intruder.try_wait().unwrap().is_none(), "the intruder's bridge died, so it tested nothing: {}", std::fs::read_to_string(&intruder_log).unwrap_or_default());
+    assert!(
+        intruder.try_wait().unwrap().is_none(),
+        "the intruder's bridge died, so it tested nothing: {}",
+        std::fs::read_to_string(&intruder_log).unwrap_or_default()
+    );
     signal(intruder.id(), "TERM");
     assert!(wait_exit(&mut intruder, Duration::from_secs(30)).success(), "the intruder's bridge failed to stop");
     let intruder_text = std::fs::read_to_string(&intruder_log).unwrap();
     let stopped = log_events(&intruder_text, "bridge stopped");
     assert_eq!(stopped.len(), 1, "the intruder's bridge logged no counters: {intruder_text}");
     assert!(field(&stopped[0], "slices") > 0, "the intruder was handed no slices, so the refusal was not its link's: {intruder_text}");
-    assert_eq!((field(&stopped[0], "weights"), field(&stopped[0], "progress")), (0, 0), "the intruder received weights or credits: {intruder_text}");
+    assert_eq!(
+        (field(&stopped[0], "weights"), field(&stopped[0], "progress")),
+        (0, 0),
+        "the intruder received weights or credits: {intruder_text}"
+    );
     assert!(!intruder_text.contains("layout matches"), "the intruder got the learner host's layout: {intruder_text}");
     assert_eq!(slices_refused(&learner_run), refused, "the intruder's slices reached the learner");
     assert_eq!(joined(&learner_run, stranger), 0, "the intruder's slices reached the learner");
-    assert_eq!(child_matching(launchers[2].id(), &["bridge", "--role actors"]), Some(host1_bridge), "host 1's bridge restarted beside the intruder");
+    assert_eq!(
+        child_matching(launchers[2].id(), &["bridge", "--role actors"]),
+        Some(host1_bridge),
+        "host 1's bridge restarted beside the intruder"
+    );
     drop((publisher, notifier, local));
 
     // Kill host 0's actor: its launcher restarts it, the new incarnation rejoins, training goes on.
@@ -210,7 +229,9 @@ fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor
     assert!(wait_exit(&mut launchers[1], Duration::from_secs(60)).success(), "host 0's launcher failed to stop");
     let bridge = child_matching(launchers[2].id(), &["bridge", "--role actors"]).expect("host 1's bridge is running");
     signal(bridge, "KILL");
-    wait_for(LONG, "host 1's bridge to restart", || child_matching(launchers[2].id(), &["bridge", "--role actors"]).is_some_and(|b| b != bridge));
+    wait_for(LONG, "host 1's bridge to restart", || {
+        child_matching(launchers[2].id(), &["bridge", "--role actors"]).is_some_and(|b| b != bridge)
+    });
     let before = metrics(&learner_run).len();
     wait_for(LONG, "training to continue through host 1's new bridge", || metrics(&learner_run).len() >= before + 20);
 
@@ -235,32 +256,84 @@ fn an_unsecured_listener_on_the_network_is_refused_before_anything_starts() {
     let run_dir = dir.path().join("run");
     let prefix = format!("transport.service_prefix=\"it-net-refused-{}\"", std::process::id());
     let launch = command("learner")
-        .arg("launch").arg("--config").arg(smoke_config()).arg("--run-dir").arg(&run_dir)
+        .arg("launch")
+        .arg("--config")
+        .arg(smoke_config())
+        .arg("--run-dir")
+        .arg(&run_dir)
         .args(["--set", &prefix, "--local-actors", "0", "--listen", "tcp/0.0.0.0:7447"])
-        .stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped())
-        .spawn().expect("spawn learner launch");
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn learner launch");
     let bridge = command("bridge")
-        .arg("--config").arg(smoke_config())
+        .arg("--config")
+        .arg(smoke_config())
         .args(["--set", &prefix, "--role", "learner", "--endpoint", "tcp/127.0.0.1:7447", "--endpoint", "tcp/0.0.0.0:7447"])
-        .stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::piped())
-        .spawn().expect("spawn bridge");
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn bridge");
     for (name, mut child) in [("learner launch", launch), ("bridge", bridge)] {
         let code = wait_exit(&mut child, Duration::from_secs(30)).code();
         let mut stderr = String::new();
         std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
         assert_eq!(code, Some(2), "{name}: {stderr}");
-        assert!(stderr.contains("network.listen: tcp/0.0.0.0:7447 is not loopback") && stderr.contains("network.insecure"), "{name}: {stderr}");
+        assert!(
+            stderr.contains("network.listen: tcp/0.0.0.0:7447 is not loopback") && stderr.contains("network.insecure"),
+            "{name}: {stderr}"
+        );
     }
     assert!(!run_dir.exists(), "learner launch wrote {} before refusing", run_dir.display());
 }
 
 /// A self-signed CA and a server certificate for 127.0.0.1, made with the openssl CLI.
 fn make_certs(dir: &Path) -> Option<()> {
-    let run = |args: &[&str]| Command::new("openssl").current_dir(dir).args(args).stderr(Stdio::null()).stdout(Stdio::null()).status().map(|s| s.success()).unwrap_or(false);
+    let run = |args: &[&str]| {
+        Command::new("openssl")
+            .current_dir(dir)
+            .args(args)
+            .stderr(Stdio::null())
+            .stdout(Stdio::null())
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false)
+    };
     std::fs::write(dir.join("san.cnf"), "subjectAltName=IP:127.0.0.1\n").ok()?;
-    let ok = run(&["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-subj", "/CN=playroom-test-ca", "-days", "2"])
-        && run(&["req", "-newkey", "rsa:2048", "-nodes", "-keyout", "server.key", "-out", "server.csr", "-subj", "/CN=127.0.0.1"])
-        && run(&["x509", "-req", "-in", "server.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out", "server.pem", "-days", "2", "-extfile", "san.cnf"]);
+    let ok = run(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-subj",
+        "/CN=playroom-test-ca",
+        "-days",
+        "2",
+    ]) && run(&["req", "-newkey", "rsa:2048", "-nodes", "-keyout", "server.key", "-out", "server.csr", "-subj", "/CN=127.0.0.1"])
+        && run(&[
+            "x509",
+            "-req",
+            "-in",
+            "server.csr",
+            "-CA",
+            "ca.pem",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-out",
+            "server.pem",
+            "-days",
+            "2",
+            "-extfile",
+            "san.cnf",
+        ]);
     ok.then_some(())
 }
 

@@ -21,7 +21,12 @@ fn check_nothing_left(prefix: &str, shm_before: &std::collections::BTreeSet<Stri
 }
 
 /// Stop a launcher with SIGTERM and check it leaves no process or iceoryx2 resource behind.
-fn stop_and_check_clean(mut launcher: std::process::Child, prefix: &str, known_children: &[u32], shm_before: &std::collections::BTreeSet<String>) {
+fn stop_and_check_clean(
+    mut launcher: std::process::Child,
+    prefix: &str,
+    known_children: &[u32],
+    shm_before: &std::collections::BTreeSet<String>,
+) {
     let mut all: Vec<u32> = known_children.to_vec();
     all.extend(children(launcher.id()).into_iter().map(|(p, _)| p));
     signal(launcher.id(), "TERM");
@@ -130,9 +135,7 @@ fn a_killed_learner_resumes_from_its_checkpoint_and_actors_carry_on() {
     });
     let from = field(&resumed[0], "policy_version");
     assert!(from <= killed_at && from + 5 >= killed_at, "resumed from v{from}, killed at v{killed_at} with checkpoints every 5");
-    wait_for(LONG, "training past the checkpoint", || {
-        column(&metrics(&run), "update").last().is_some_and(|&u| u as u64 >= from + 20)
-    });
+    wait_for(LONG, "training past the checkpoint", || column(&metrics(&run), "update").last().is_some_and(|&u| u as u64 >= from + 20));
     let updates = column(&metrics(&run), "update");
     let after_restart = &updates[updates.iter().rposition(|&u| u as u64 == from + 1).expect("a row for the first resumed update")..];
     assert!(after_restart.windows(2).all(|w| w[1] == w[0] + 1.0), "policy_version continues from the checkpoint without gaps");

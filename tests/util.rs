@@ -124,9 +124,7 @@ pub fn child_matching(pid: u32, needles: &[&str]) -> Option<u32> {
 
 /// Whether a process exists (and is not a zombie).
 pub fn alive(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| !s[s.rfind(')').map_or(0, |i| i + 2)..].starts_with('Z'))
-        .unwrap_or(false)
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).map(|s| !s[s.rfind(')').map_or(0, |i| i + 2)..].starts_with('Z')).unwrap_or(false)
 }
 
 /// The complete rows of a run's metrics.csv (none while the file is missing), read as the
@@ -155,12 +153,7 @@ pub fn log(run_dir: &Path, name: &str) -> String {
 pub fn log_events(text: &str, message: &str) -> Vec<std::collections::HashMap<String, String>> {
     text.lines()
         .filter(|l| l.contains(message))
-        .map(|l| {
-            l.split_whitespace()
-                .filter_map(|w| w.split_once('='))
-                .map(|(k, v)| (k.to_string(), v.to_string()))
-                .collect()
-        })
+        .map(|l| l.split_whitespace().filter_map(|w| w.split_once('=')).map(|(k, v)| (k.to_string(), v.to_string())).collect())
         .collect()
 }
 
@@ -175,7 +168,8 @@ pub fn old_run(run_dir: &Path) -> protocol::Config {
     config.write_resolved(run_dir).unwrap();
     std::fs::write(run_dir.join("metrics.csv"), "update,wall_s,loss_id\n1,0.500,2.1\n2,1.000,2.0\n").unwrap();
     for v in [5, 10] {
-        let counters = learner::checkpoint::Counters { policy_version: v, variant: "ID-SP".into(), profile: "smoke".into(), ..Default::default() };
+        let counters =
+            learner::checkpoint::Counters { policy_version: v, variant: "ID-SP".into(), profile: "smoke".into(), ..Default::default() };
         learner::checkpoint::save(&run_dir.join("checkpoints"), &counters, format!("weights {v}").as_bytes(), 3).unwrap();
     }
     std::fs::create_dir_all(run_dir.join("logs")).unwrap();

@@ -94,7 +94,8 @@ fn the_live_page_shows_every_actor_and_a_chosen_actors_maps_in_a_real_browser_an
     let dir = tempfile::tempdir().unwrap();
     let run_dir = dir.path().join("run");
     let mut c = launch_command(&run_dir, "pr-watch", &PAGE_ON);
-    let mut launcher = c.env_remove("PLAYROOM_WATCH_TOKEN").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut launcher =
+        c.env_remove("PLAYROOM_WATCH_TOKEN").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
     let url = page_url(&run_dir);
     wait_for(Duration::from_secs(120), "some updates", || metrics(&run_dir).len() >= 5);
     // Without a token a loopback page answers to its own names only (no DNS rebinding).
@@ -152,17 +153,26 @@ fn a_wrong_token_gets_nothing_a_page_off_loopback_needs_one_and_a_silent_client_
     let dir = tempfile::tempdir().unwrap();
     // Refused before anything starts, naming the field and the way out.
     let refused = dir.path().join("refused");
-    let (code, text) = output(launch_command(&refused, "pr-watch-off", &["watch.enabled=true", "watch.address=\"0.0.0.0\""]).env_remove("PLAYROOM_WATCH_TOKEN"));
+    let (code, text) = output(
+        launch_command(&refused, "pr-watch-off", &["watch.enabled=true", "watch.address=\"0.0.0.0\""]).env_remove("PLAYROOM_WATCH_TOKEN"),
+    );
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("watch.address") && text.contains("PLAYROOM_WATCH_TOKEN"), "{text}");
     assert!(!refused.exists(), "nothing was written");
 
     let run_dir = dir.path().join("run");
     let mut c = launch_command(&run_dir, "pr-watch-token", &PAGE_ON);
-    let mut launcher = c.env("PLAYROOM_WATCH_TOKEN", "s3cret-token").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut launcher = c
+        .env("PLAYROOM_WATCH_TOKEN", "s3cret-token")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let url = page_url(&run_dir);
     wait_for(Duration::from_secs(120), "some updates", || metrics(&run_dir).len() >= 2);
-    for (path, token) in [("/api/state", None), ("/api/state", Some("s3cret")), ("/api/curves", Some("S3CRET-TOKEN")), ("/api/maps?actor=0", Some("x"))] {
+    for (path, token) in
+        [("/api/state", None), ("/api/state", Some("s3cret")), ("/api/curves", Some("S3CRET-TOKEN")), ("/api/maps?actor=0", Some("x"))]
+    {
         let (status, body) = get(&url, path, token);
         assert_eq!((status, body.as_str()), (401, ""), "{path} with {token:?}");
     }
@@ -170,7 +180,10 @@ fn a_wrong_token_gets_nothing_a_page_off_loopback_needs_one_and_a_silent_client_
     assert_eq!(status, 200);
     assert!(body.contains("\"actors\""), "{body}");
     let (status, page) = get(&url, "/", None);
-    assert!(status == 200 && page.contains("access token") && !page.contains(run_dir.to_str().unwrap()), "the page itself holds no run data");
+    assert!(
+        status == 200 && page.contains("access token") && !page.contains(run_dir.to_str().unwrap()),
+        "the page itself holds no run data"
+    );
 
     // A client that opened a connection and never finished its request (as a browser's
     // preconnect does) must not keep the page from stopping: the launcher would kill it.

@@ -14,18 +14,18 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use model::{Encoding, Models, Policy};
+use protocol::Config;
+use protocol::transport::{ActorPorts, Transport};
+use protocol::wire::{FORMAT_VERSION, PlayStats, SliceHeader, SliceLayout, WeightsHeader};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use model::{Encoding, Models, Policy};
-use protocol::transport::{ActorPorts, Transport};
-use protocol::wire::{PlayStats, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
-use protocol::Config;
 use tch::Tensor;
 
 use crate::history::History;
-use crate::window::{Acted, Window};
 use crate::playroom::Playroom;
-use crate::stages::{lap, Clock, Stages, Timer};
+use crate::stages::{Clock, Stages, Timer, lap};
+use crate::window::{Acted, Window};
 
 /// A running actor logs where its CPU went every this many env steps (about a minute with 16
 /// actors on two cores), so a user can see the step's parts in the system, not only in a bench.
@@ -43,8 +43,8 @@ mod weights;
 use credits::Credits;
 use decisions::Decisions;
 use episodes::Episodes;
-use weights::{Offer, WeightsState};
 use preview::Previews;
+use weights::{Offer, WeightsState};
 
 /// Counters an actor reports with every slice (cumulative since it started).
 #[derive(Debug, Default, Clone, Copy)]
@@ -163,9 +163,16 @@ impl ActorLoop {
         let ms = |x: f64| (1e3 * x / s.steps.max(1) as f64 * 1000.0).round() / 1000.0;
         let credit_wait_share = std::mem::take(&mut self.credit_waited_logged) / wall_s.max(1e-9);
         tracing::info!(
-            id = self.id, steps = s.steps, cpu_ms_per_step = ms(s.total), physics = ms(s.physics), render = ms(s.render),
-            encode = ms(s.encode), policy = ms(s.policy), world_model_loss = ms(s.world_model_loss),
-            weights = ms(s.weights), history_publish = ms(s.history_publish),
+            id = self.id,
+            steps = s.steps,
+            cpu_ms_per_step = ms(s.total),
+            physics = ms(s.physics),
+            render = ms(s.render),
+            encode = ms(s.encode),
+            policy = ms(s.policy),
+            world_model_loss = ms(s.world_model_loss),
+            weights = ms(s.weights),
+            history_publish = ms(s.history_publish),
             credit_wait_share = (credit_wait_share * 1000.0).round() / 1000.0,
             "actor step, CPU ms per step by stage"
         );
@@ -296,7 +303,9 @@ impl ActorLoop {
                 if last_log.elapsed() > Duration::from_secs(10) {
                     // A refused blob leaves the actor waiting; say so, or it looks like no learner.
                     tracing::info!(
-                        id = self.id, waited_s = started.elapsed().as_secs(), refused = self.weights_state.refused,
+                        id = self.id,
+                        waited_s = started.elapsed().as_secs(),
+                        refused = self.weights_state.refused,
                         "waiting for the learner's weights"
                     );
                     last_log = Instant::now();
@@ -329,8 +338,11 @@ impl ActorLoop {
                 Offer::Take => {}
                 Offer::Ignore => {
                     tracing::debug!(
-                        id = self.id, policy_version = header.policy_version, learner_incarnation = header.learner_incarnation,
-                        in_use = self.weights_state.policy_version, "ignoring weights no newer than those in use"
+                        id = self.id,
+                        policy_version = header.policy_version,
+                        learner_incarnation = header.learner_incarnation,
+                        in_use = self.weights_state.policy_version,
+                        "ignoring weights no newer than those in use"
                     );
                     continue;
                 }
@@ -348,7 +360,9 @@ impl ActorLoop {
                 tracing::info!(id = self.id, policy_version = header.policy_version, "got the learner's weights; acting");
             } else if header.learner_incarnation != state.learner_incarnation {
                 tracing::info!(
-                    id = self.id, policy_version = header.policy_version, previous = state.policy_version,
+                    id = self.id,
+                    policy_version = header.policy_version,
+                    previous = state.policy_version,
                     "took the weights of a new learner incarnation"
                 );
             }
@@ -364,8 +378,11 @@ impl ActorLoop {
         let refused = self.weights_state.refused;
         if refused.is_power_of_two() {
             tracing::warn!(
-                id = self.id, refused, policy_version = header.policy_version,
-                learner_incarnation = header.learner_incarnation, in_use = self.weights_state.policy_version,
+                id = self.id,
+                refused,
+                policy_version = header.policy_version,
+                learner_incarnation = header.learner_incarnation,
+                in_use = self.weights_state.policy_version,
                 "refused broadcast weights, acting on with those in use: {reason}"
             );
         }
@@ -412,7 +429,9 @@ impl ActorLoop {
             let quiet_since = self.credits.changed().map_or(waiting_since, |c| c.max(waiting_since));
             if quiet_since.elapsed() >= timeout {
                 tracing::warn!(
-                    id = self.id, in_flight = self.in_flight(), timeout_ms = timeout.as_millis() as u64,
+                    id = self.id,
+                    in_flight = self.in_flight(),
+                    timeout_ms = timeout.as_millis() as u64,
                     "no credit came back; taking the contributions in flight as lost"
                 );
                 self.credits.write_off(self.stats.contributions);

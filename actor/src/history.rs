@@ -8,9 +8,9 @@
 
 use std::collections::VecDeque;
 
-use rand::Rng;
-use protocol::wire::{HistorySlice, SliceHeader, SliceLayout, SLICE_FRAMES};
 use protocol::GroundTruth;
+use protocol::wire::{HistorySlice, SLICE_FRAMES, SliceHeader, SliceLayout};
+use rand::Rng;
 
 #[derive(Debug, Clone)]
 struct Entry {
@@ -67,15 +67,7 @@ impl History {
             buffer.extend_from_slice(frame);
             self.entries.push_back(Entry { step, scene_id, frame: buffer, truth, loss, action: None, masked_action: None });
         } else {
-            self.entries.push_back(Entry {
-                step,
-                scene_id,
-                frame: frame.to_vec(),
-                truth,
-                loss,
-                action: None,
-                masked_action: None,
-            });
+            self.entries.push_back(Entry { step, scene_id, frame: frame.to_vec(), truth, loss, action: None, masked_action: None });
         }
     }
 

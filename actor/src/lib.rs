@@ -8,8 +8,8 @@ pub mod stages;
 pub mod tools;
 pub mod window;
 
-pub use room::{playroom, render};
 use protocol::ConfigArgs;
+pub use room::{playroom, render};
 
 /// Options of `actor run`.
 #[derive(Debug, Clone, clap::Args)]
@@ -39,8 +39,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let mut actor = actor_loop::ActorLoop::new(config, args.id)?;
     actor.run(args.max_steps)?;
     tracing::info!(
-        id = args.id, env_steps = actor.stats.play.env_steps, contributions = actor.stats.contributions,
-        weights_refused = actor.weights_refused(), "actor stopped"
+        id = args.id,
+        env_steps = actor.stats.play.env_steps,
+        contributions = actor.stats.contributions,
+        weights_refused = actor.weights_refused(),
+        "actor stopped"
     );
     Ok(())
 }

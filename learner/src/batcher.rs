@@ -11,9 +11,9 @@ use std::collections::{HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
 use model::Batch;
-use protocol::wire::credits::{self, Credit};
-use protocol::wire::{HistorySlice, PlayStats, SliceError, SliceHeader, SliceLayout, SliceLimits, SLICE_ACTIONS, SLICE_FRAMES};
 use protocol::Config;
+use protocol::wire::credits::{self, Credit};
+use protocol::wire::{HistorySlice, PlayStats, SLICE_ACTIONS, SLICE_FRAMES, SliceError, SliceHeader, SliceLayout, SliceLimits};
 use tch::{Device, Tensor};
 
 /// Faster than any playroom steps (the bare 64x64 playroom renders ~9k steps/s on one core): the

@@ -158,7 +158,12 @@ mod tests {
     use super::*;
 
     fn counters(v: u64) -> Counters {
-        Counters { policy_version: v, play: PlayStats { env_steps: 48 * v, ..Default::default() }, variant: "ID-SP".into(), ..Counters::default() }
+        Counters {
+            policy_version: v,
+            play: PlayStats { env_steps: 48 * v, ..Default::default() },
+            variant: "ID-SP".into(),
+            ..Counters::default()
+        }
     }
 
     #[test]

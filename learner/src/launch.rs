@@ -14,11 +14,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use protocol::Config;
-use tokio::signal::unix::{signal, SignalKind};
+use tokio::signal::unix::{SignalKind, signal};
 
-use crate::run_dir::{self, col, RunDirError, Start};
+use crate::run_dir::{self, RunDirError, Start, col};
 pub use args::{Host, LaunchArgs};
-use process::{Proc, GIVE_UP_AFTER, QUICK_DEATH};
+use process::{GIVE_UP_AFTER, Proc, QUICK_DEATH};
 
 pub fn launch(args: &LaunchArgs) -> Result<()> {
     let mut config = args.load_config()?;
@@ -33,16 +33,23 @@ pub fn launch(args: &LaunchArgs) -> Result<()> {
     // is written or started, with the exit code of a bad config.
     if let Some((role, endpoints)) = &host.bridge {
         let mut opened = config.clone();
-        if *role == "learner" { opened.network.listen = endpoints.clone() } else { opened.network.connect = endpoints.clone() }
+        if *role == "learner" {
+            opened.network.listen = endpoints.clone()
+        } else {
+            opened.network.connect = endpoints.clone()
+        }
         protocol::config::validate(&opened)?;
     }
-    let run_dir = args.run_dir.clone().unwrap_or_else(|| {
-        PathBuf::from(format!("runs/{}-{}", config.profile, config.model.variant.name().to_lowercase()))
-    });
+    let run_dir = args
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", config.profile, config.model.variant.name().to_lowercase())));
     let logs = run_dir::logs(&run_dir);
     // Before anything is written: a refused start leaves the directory as it was. With --fresh the
     // old run is moved aside here and the learner starts with neither flag in the emptied directory.
-    if let Some(aside) = run_dir::prepare(&run_dir, &config, Start::from_flags(args.resume, args.fresh)).map_err(RunDirError::into_anyhow)? {
+    if let Some(aside) =
+        run_dir::prepare(&run_dir, &config, Start::from_flags(args.resume, args.fresh)).map_err(RunDirError::into_anyhow)?
+    {
         eprintln!("playroom: moved the old run in {} aside to {}", run_dir.display(), aside.display());
     }
     let resolved = config.write_resolved(&run_dir)?;
@@ -133,7 +140,11 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     };
     eprintln!(
         "playroom: {} actors {host} ({} {}), run dir {}, logs in {}",
-        actors.len(), config.profile, config.model.variant, run_dir.display(), logs.display()
+        actors.len(),
+        config.profile,
+        config.model.variant,
+        run_dir.display(),
+        logs.display()
     );
 
     let mut sigterm = signal(SignalKind::terminate())?;
@@ -141,7 +152,11 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
     let mut tick = tokio::time::interval(Duration::from_secs(1));
     let tty = std::io::stderr().is_terminal();
     // On a terminal a run with a target of updates gets a bar with the time left (a campaign's runs).
-    let bar = config.training.max_updates.filter(|_| tty && learner.is_some()).map(|u| protocol::progress::Progress::new("training", u, "updates"));
+    let bar = config
+        .training
+        .max_updates
+        .filter(|_| tty && learner.is_some())
+        .map(|u| protocol::progress::Progress::new("training", u, "updates"));
     let mut last_plain = Instant::now();
     let outcome: Result<()> = 'run: loop {
         tokio::select! {
@@ -179,7 +194,9 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
                     eprintln!(
                         "\nplayroom: gave up on {}: it died {GIVE_UP_AFTER} times in a row within {} s of starting, \
                          the last time with {status}; see {}",
-                        a.name, QUICK_DEATH.as_secs(), a.log.display()
+                        a.name,
+                        QUICK_DEATH.as_secs(),
+                        a.log.display()
                     );
                     continue;
                 }
@@ -197,7 +214,10 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
             let _ = std::fs::remove_file(&url_file); // killed, it could not remove its own
             if w.keeps_dying() {
                 w.given_up = true;
-                eprintln!("\nplayroom: gave up on the live page: it died {GIVE_UP_AFTER} times in a row ({status}); see {}", w.log.display());
+                eprintln!(
+                    "\nplayroom: gave up on the live page: it died {GIVE_UP_AFTER} times in a row ({status}); see {}",
+                    w.log.display()
+                );
             } else {
                 tracing::warn!(%status, restarts = w.restarts + 1, "the live page died; restarting it");
                 if let Err(e) = w.restart(&learner_exe).await {
@@ -226,7 +246,9 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
         let line = match &bridge {
             Some(b) if learner.is_none() => StatusLine::text(format!(
                 "actor host: actors {alive}/{} alive, {restarts} restarts | bridge {}, {} restarts",
-                actors.len(), if b.child.is_some() { "up" } else { "down" }, b.restarts
+                actors.len(),
+                if b.child.is_some() { "up" } else { "down" },
+                b.restarts
             )),
             _ => status_line(run_dir, alive, actors.len(), restarts),
         };
@@ -262,7 +284,9 @@ async fn restart(p: &mut Proc, exe: &Path, status: std::process::ExitStatus) -> 
     if p.keeps_dying() {
         anyhow::bail!(
             "the {} keeps dying ({GIVE_UP_AFTER} times in a row within {} s of starting, the last time with {status}); see {}",
-            p.name, QUICK_DEATH.as_secs(), p.log.display()
+            p.name,
+            QUICK_DEATH.as_secs(),
+            p.log.display()
         );
     }
     tracing::warn!(process = %p.name, %status, restarts = p.restarts + 1, "died; restarting it");
@@ -287,7 +311,11 @@ fn status_line(run_dir: &Path, alive: usize, total: usize, restarts: u32) -> Sta
     let get = |k: &str| status.as_ref().and_then(|s| s.get(k)).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
     let text = format!(
         "updates {:.0} | {:.2} upd/s | {:.0} env steps/s | play {:.1}% | loss_id {:.3} | actors {alive}/{total} alive, {restarts} restarts",
-        get(col::UPDATE), get(col::UPDATES_PER_S), get(col::ENV_STEPS_PER_S), 100.0 * get(col::PLAY_FREQUENCY), get(col::LOSS_ID)
+        get(col::UPDATE),
+        get(col::UPDATES_PER_S),
+        get(col::ENV_STEPS_PER_S),
+        100.0 * get(col::PLAY_FREQUENCY),
+        get(col::LOSS_ID)
     );
     let update = get(col::UPDATE);
     StatusLine { text, update: if update.is_finite() { update as u64 } else { 0 } }

@@ -19,19 +19,19 @@ use anyhow::{Context, Result};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use rand::RngCore;
-use model::{SkippedUpdate, Trainer, TrainLosses};
+use model::{SkippedUpdate, TrainLosses, Trainer};
+use protocol::Config;
 use protocol::transport::{LearnerPorts, Svc, Transport};
 use protocol::wire::{PlayStats, SliceError, SliceLayout};
-use protocol::Config;
+use rand::RngCore;
 
-use crate::batcher::{to_batch, Accepted, Batcher, Refused};
-use crate::evaluation::calibrate::LossLog;
+use crate::batcher::{Accepted, Batcher, Refused, to_batch};
 use crate::checkpoint::{self, Counters};
+use crate::evaluation::calibrate::LossLog;
+use crate::evaluation::validation::{self, Validator};
 use crate::metrics::Metrics;
 use crate::run_dir::{self, MetricsRow as Row};
 use crate::stages::{Stage, Timer};
-use crate::evaluation::validation::{self, Validator};
 
 /// Models, optimiser and counters: what a checkpoint holds.
 pub struct LearnerState {
@@ -128,12 +128,15 @@ impl Learner {
         tch::manual_seed(config.training.seed as i64);
         let device = model::device(&config.training.device);
         let mut trainer = Trainer::new(&config, device);
-        let mut counters = Counters {
-            variant: config.model.variant.to_string(),
-            profile: config.profile.clone(),
-            ..Counters::default()
-        };
-        if resume && let Some(c) = resume_from(&run_dir::checkpoints(&run_dir), &mut trainer, &counters.variant, f64::from(protocol::wire::SliceLimits::new(&config).distance))? {
+        let mut counters = Counters { variant: config.model.variant.to_string(), profile: config.profile.clone(), ..Counters::default() };
+        if resume
+            && let Some(c) = resume_from(
+                &run_dir::checkpoints(&run_dir),
+                &mut trainer,
+                &counters.variant,
+                f64::from(protocol::wire::SliceLimits::new(&config).distance),
+            )?
+        {
             counters = c;
         }
         let transport = Transport::open(&config, "learner").context("opening iceoryx2 services")?;
@@ -143,11 +146,17 @@ impl Learner {
         let batcher = Batcher::new(&config);
         // The updates past the checkpoint are trained again: their rows go.
         let (metrics, last_wall_s) = Metrics::open(&run_dir, counters.policy_version).context("opening metrics")?;
-        validation::keep_rows_through(&run_dir, counters.policy_version).with_context(|| format!("trimming {}", run_dir::VALIDATION_CSV))?;
+        validation::keep_rows_through(&run_dir, counters.policy_version)
+            .with_context(|| format!("trimming {}", run_dir::VALIDATION_CSV))?;
         // Checkpoints from before wall_s was kept: the clock continues from the metrics instead.
         let wall_before = if counters.wall_s > 0.0 { counters.wall_s } else { last_wall_s.unwrap_or(0.0) };
         let validator = Validator::load_or_warn(std::path::Path::new(&config.evaluation.dataset_dir), &run_dir);
-        let loss_log = config.evaluation.record_losses.then(|| LossLog::open(&run_dir)).transpose().with_context(|| format!("opening {}", run_dir::LOSSES_CSV))?;
+        let loss_log = config
+            .evaluation
+            .record_losses
+            .then(|| LossLog::open(&run_dir))
+            .transpose()
+            .with_context(|| format!("opening {}", run_dir::LOSSES_CSV))?;
         let now = Instant::now();
         let totals = counters.play;
         let refused_before = Refused(std::array::from_fn(|i| counters.refused.get(SliceError::REASONS[i]).copied().unwrap_or(0)));
@@ -193,10 +202,8 @@ impl Learner {
         // The listener lives here, not in self: the WaitSet borrows it for the whole loop.
         let listener: Listener<Svc> = self.transport.history_listener()?;
         // Termination is protocol::termination's to judge (a signal's EINTR only wakes the loop).
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
-            .context("creating the WaitSet")?;
+        let waitset =
+            WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Svc>().context("creating the WaitSet")?;
         let _data = waitset.attach_notification(&listener).context("attaching the history listener")?;
         // The interval only wakes an idle learner; the checks below run by the clock, so a learner
         // that always has data still notices dead actors and termination requests.

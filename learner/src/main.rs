@@ -6,7 +6,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
-#[command(name = "learner", version, about = "The Playroom learner: trains the world model and self-model on history slices from the actors")]
+#[command(
+    name = "learner",
+    version,
+    about = "The Playroom learner: trains the world model and self-model on history slices from the actors"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use protocol::wire::SliceError;
 
-use crate::run_dir::{self, table, MetricsRow};
+use crate::run_dir::{self, MetricsRow, table};
 use crate::tfevents::EventWriter;
 
 pub struct Metrics {

@@ -31,8 +31,16 @@ pub enum Stage {
 }
 
 const STAGES: [Stage; 10] = [
-    Stage::Receive, Stage::Batch, Stage::Train, Stage::Broadcast, Stage::Credits, Stage::Bookkeeping,
-    Stage::Liveness, Stage::Validation, Stage::Checkpoint, Stage::Wait,
+    Stage::Receive,
+    Stage::Batch,
+    Stage::Train,
+    Stage::Broadcast,
+    Stage::Credits,
+    Stage::Bookkeeping,
+    Stage::Liveness,
+    Stage::Validation,
+    Stage::Checkpoint,
+    Stage::Wait,
 ];
 
 impl Stage {
@@ -106,8 +114,11 @@ impl Timer {
         let rounded = |x: f64| (x * 1000.0).round() / 1000.0;
         let by_stage: Vec<String> = s.per_update_ms().iter().map(|(name, ms)| format!("{name}={}", rounded(*ms))).collect();
         tracing::info!(
-            policy_version, updates = s.updates, cpu_ms_per_update = rounded(s.total_ms()),
-            "learner update, CPU ms per update by stage: {}", by_stage.join(" ")
+            policy_version,
+            updates = s.updates,
+            cpu_ms_per_update = rounded(s.total_ms()),
+            "learner update, CPU ms per update by stage: {}",
+            by_stage.join(" ")
         );
     }
 }

@@ -7,9 +7,8 @@ use std::time::{Duration, Instant};
 
 use protocol::transport::Transport;
 
-use super::{assert_no_crash, child_pids, run_config, start, ACTORS, LONG};
+use super::{ACTORS, LONG, assert_no_crash, child_pids, run_config, start};
 use crate::util::*;
-
 
 #[test]
 fn a_second_progress_publisher_ends_no_actor() {

@@ -10,7 +10,7 @@ use protocol::transport::{HistoryPublisher, Transport};
 use protocol::wire::{HistorySlice, SliceHeader, SliceLayout};
 use protocol::{Config, GroundTruth};
 
-use super::{assert_no_crash, child_pids, run_config, LONG};
+use super::{LONG, assert_no_crash, child_pids, run_config};
 use crate::util::*;
 
 const ACTORS: u32 = 4;
@@ -21,7 +21,14 @@ const INCARNATION: u64 = 0x0bad_5eed_0bad_5eed;
 pub(super) fn plausible(layout: &SliceLayout, actor: u32, c: u64) -> HistorySlice {
     let steps = (c + 1) * 3;
     HistorySlice {
-        header: SliceHeader { actor_id: actor, incarnation: INCARNATION, contribution: c, env_steps: steps, step: steps - 1, ..layout.header() },
+        header: SliceHeader {
+            actor_id: actor,
+            incarnation: INCARNATION,
+            contribution: c,
+            env_steps: steps,
+            step: steps - 1,
+            ..layout.header()
+        },
         actions: vec![0.25; 2 * layout.action_dim],
         masked_actions: vec![0.0; 2 * layout.action_dim],
         losses: vec![0.1; layout.horizon],
@@ -47,7 +54,11 @@ fn cases(layout: &SliceLayout) -> Vec<(&'static str, HistorySlice)> {
         ("counters", with(&|s| s.header.play_steps = s.header.env_steps * 2)),
         ("counters", with(&|s| s.header.distance_sum = f64::MAX)),
         // Actor 1 is alive: a second incarnation of it must not take over its credits.
-        ("takeover", { let mut s = plausible(layout, 1, 0); s.header.incarnation = INCARNATION ^ 1; s }),
+        ("takeover", {
+            let mut s = plausible(layout, 1, 0);
+            s.header.incarnation = INCARNATION ^ 1;
+            s
+        }),
     ]
 }
 
@@ -139,7 +150,11 @@ fn absurd_slices_are_refused_by_reason_and_training_stays_finite_and_resumes() {
     wait_for(LONG, "training past the checkpoint", || last(&run, "update") as u64 >= from + 10);
     let rows = metrics(&run);
     let updates = column(&rows, "update");
-    let errors: Vec<String> = log(&run, "learner").lines().filter(|l| l.contains("ERROR") || l.contains("error") || l.contains("resumed")).map(str::to_string).collect();
+    let errors: Vec<String> = log(&run, "learner")
+        .lines()
+        .filter(|l| l.contains("ERROR") || l.contains("error") || l.contains("resumed"))
+        .map(str::to_string)
+        .collect();
     assert!(updates.windows(2).all(|w| w[1] == w[0] + 1.0), "each update once, in order: {updates:?}\nlearner log:\n{}", errors.join("\n"));
     let wall = column(&rows, "wall_s");
     assert!(wall.windows(2).all(|w| w[1] >= w[0]), "wall_s went back after the resume: {wall:?}");

@@ -10,10 +10,9 @@ use std::time::{Duration, Instant};
 use protocol::transport::Transport;
 use protocol::wire::{HistorySlice, SliceLayout, SliceLimits};
 
-use super::{assert_no_crash, child_pids, run_config, start, ACTORS, LONG};
 use super::slices::plausible;
+use super::{ACTORS, LONG, assert_no_crash, child_pids, run_config, start};
 use crate::util::*;
-
 
 fn last(run: &std::path::Path, column: &str) -> f64 {
     super::slices::column_values(run, column).last().copied().unwrap_or(0.0)

@@ -8,7 +8,7 @@ use model::Models;
 use protocol::transport::Transport;
 use tch::Device;
 
-use super::{assert_no_crash, child_pids, run_config, start, ACTORS, LONG};
+use super::{ACTORS, LONG, assert_no_crash, child_pids, run_config, start};
 use crate::util::*;
 
 /// An incarnation no learner has: actors take it for a new learner's, so nothing spares a blob the checks.

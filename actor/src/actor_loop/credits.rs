@@ -59,7 +59,7 @@ impl Credits {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::wire::credits::{encode, Credit};
+    use protocol::wire::credits::{Credit, encode};
 
     fn payload(slot1: Credit) -> Vec<u64> {
         encode([Credit::default(), slot1])

@@ -6,9 +6,9 @@
 //! the object out of reach); with an object in view, does it rate moves towards it above moves away?
 
 use model::{Decision, Scored};
+use protocol::GroundTruth;
 use protocol::config::PlayroomConfig;
 use protocol::wire::ActionLayout;
-use protocol::GroundTruth;
 
 /// Where a decision was made, from the ground truth of o_t.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,15 +118,18 @@ impl Decisions {
         StateKind::ALL.map(|kind| {
             let s = sums[kind as usize];
             let n = s.n as f64;
-            (kind, (s.n > 0).then(|| Means {
-                n: s.n,
-                sigma: s.sigma / n,
-                spread: s.spread / n,
-                effective_candidates: s.effective / n,
-                chosen_above_mean: s.chosen_above_mean / n,
-                push: (s.push_n > 0).then(|| (s.push_chosen / s.push_n as f64, s.push_candidates / s.push_n as f64)),
-                toward_minus_away: (s.toward_n > 0).then(|| s.toward_minus_away / s.toward_n as f64),
-            }))
+            (
+                kind,
+                (s.n > 0).then(|| Means {
+                    n: s.n,
+                    sigma: s.sigma / n,
+                    spread: s.spread / n,
+                    effective_candidates: s.effective / n,
+                    chosen_above_mean: s.chosen_above_mean / n,
+                    push: (s.push_n > 0).then(|| (s.push_chosen / s.push_n as f64, s.push_candidates / s.push_n as f64)),
+                    toward_minus_away: (s.toward_n > 0).then(|| s.toward_minus_away / s.toward_n as f64),
+                }),
+            )
         })
     }
 
@@ -138,19 +141,37 @@ impl Decisions {
             return;
         }
         let r = |x: f64| (x * 1000.0).round() / 1000.0;
-        let f = |m: Option<Means>| m.map_or((0, f64::NAN, f64::NAN, f64::NAN, f64::NAN), |m| {
-            (m.n, r(m.sigma), r(m.spread), r(m.effective_candidates), r(m.chosen_above_mean))
-        });
+        let f = |m: Option<Means>| {
+            m.map_or((0, f64::NAN, f64::NAN, f64::NAN, f64::NAN), |m| {
+                (m.n, r(m.sigma), r(m.spread), r(m.effective_candidates), r(m.chosen_above_mean))
+            })
+        };
         let push = play.and_then(|m| m.push).map_or((f64::NAN, f64::NAN), |(c, k)| (r(c), r(k)));
         let toward = |m: Option<Means>| m.and_then(|m| m.toward_minus_away).map_or(f64::NAN, r);
         let (play_toward, view_toward) = (toward(play), toward(view));
         let (play, view, none) = (f(play), f(view), f(none));
         tracing::info!(
-            id, policy_version,
-            play_n = play.0, play_sigma = play.1, play_spread = play.2, play_effective = play.3, play_chosen_gain = play.4,
-            view_n = view.0, view_sigma = view.1, view_spread = view.2, view_effective = view.3, view_chosen_gain = view.4,
-            none_n = none.0, none_sigma = none.1, none_spread = none.2, none_effective = none.3, none_chosen_gain = none.4,
-            play_push_chosen = push.0, play_push_candidates = push.1, play_toward = play_toward, view_toward = view_toward,
+            id,
+            policy_version,
+            play_n = play.0,
+            play_sigma = play.1,
+            play_spread = play.2,
+            play_effective = play.3,
+            play_chosen_gain = play.4,
+            view_n = view.0,
+            view_sigma = view.1,
+            view_spread = view.2,
+            view_effective = view.3,
+            view_chosen_gain = view.4,
+            none_n = none.0,
+            none_sigma = none.1,
+            none_spread = none.2,
+            none_effective = none.3,
+            none_chosen_gain = none.4,
+            play_push_chosen = push.0,
+            play_push_candidates = push.1,
+            play_toward = play_toward,
+            view_toward = view_toward,
             "policy decisions by state: mean σ, its spread over the candidates, effective candidates exp H(π)"
         );
     }
@@ -168,7 +189,9 @@ fn push_size(action: &[f32]) -> f64 {
 /// goes one way.
 fn toward_minus_away(cfg: &PlayroomConfig, truth: &GroundTruth, scored: &Scored) -> Option<f64> {
     let n = truth.n_objects as usize;
-    let target = (0..n).filter(|&i| truth.objects[i].in_view == 1).min_by(|&a, &b| truth.objects[a].distance.total_cmp(&truth.objects[b].distance))?;
+    let target = (0..n)
+        .filter(|&i| truth.objects[i].in_view == 1)
+        .min_by(|&a, &b| truth.objects[a].distance.total_cmp(&truth.objects[b].distance))?;
     let [x, z] = truth.agent_position;
     let p = truth.objects[target].position;
     let distance = |x: f32, z: f32| ((p[0] - x).powi(2) + (p[2] - z).powi(2)).sqrt();
@@ -204,7 +227,18 @@ mod tests {
         d.record(StateKind::NoObject, &decision(f64::NAN, f64::NAN, 1000.0));
         let [(k0, play), (k1, view), (k2, none)] = d.take();
         assert_eq!((k0, k1, k2), (StateKind::Play, StateKind::ObjectInView, StateKind::NoObject));
-        assert_eq!(play, Some(Means { n: 2, sigma: 11.0, spread: 2.0, effective_candidates: 30.0, chosen_above_mean: 0.5, push: None, toward_minus_away: None }));
+        assert_eq!(
+            play,
+            Some(Means {
+                n: 2,
+                sigma: 11.0,
+                spread: 2.0,
+                effective_candidates: 30.0,
+                chosen_above_mean: 0.5,
+                push: None,
+                toward_minus_away: None
+            })
+        );
         assert_eq!(view, None);
         assert_eq!(none.map(|m| (m.n, m.effective_candidates)), Some((1, 900.0)), "the NaN decision is left out");
         assert!(d.take().iter().all(|(_, m)| m.is_none()), "take starts afresh");

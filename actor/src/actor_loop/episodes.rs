@@ -4,8 +4,8 @@
 //! or reach it and lose it at once, and how (a push out of reach, the object thrown up, the agent
 //! turning away)? Every variant logs it, so a curious run and its random twin compare directly.
 
-use protocol::config::PlayroomConfig;
 use protocol::GroundTruth;
+use protocol::config::PlayroomConfig;
 
 use crate::playroom::agent::wrap_angle;
 
@@ -120,10 +120,26 @@ impl Episodes {
         let [l1, l2_4, l5_9, l10_39, l40] = t.by_length;
         let mean = if t.episodes > 0 { t.play_steps as f64 / t.episodes as f64 } else { 0.0 };
         tracing::info!(
-            id, policy_version, steps = t.steps, facing_wall = t.facing_wall, facing_wall_alone = t.facing_wall_alone, play_at_wall = t.play_at_wall, episodes = t.episodes,
-            play_steps = t.play_steps, mean_length = (mean * 100.0).round() / 100.0, longest = t.longest,
-            len_1 = l1, len_2_4 = l2_4, len_5_9 = l5_9, len_10_39 = l10_39, len_40 = l40,
-            end_scene = scene, end_airborne = airborne, end_reach = reach, end_turned = turned, end_view = view,
+            id,
+            policy_version,
+            steps = t.steps,
+            facing_wall = t.facing_wall,
+            facing_wall_alone = t.facing_wall_alone,
+            play_at_wall = t.play_at_wall,
+            episodes = t.episodes,
+            play_steps = t.play_steps,
+            mean_length = (mean * 100.0).round() / 100.0,
+            longest = t.longest,
+            len_1 = l1,
+            len_2_4 = l2_4,
+            len_5_9 = l5_9,
+            len_10_39 = l10_39,
+            len_40 = l40,
+            end_scene = scene,
+            end_airborne = airborne,
+            end_reach = reach,
+            end_turned = turned,
+            end_view = view,
             "play episodes: lengths and what ended them, steps facing a wall"
         );
     }

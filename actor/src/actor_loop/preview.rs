@@ -3,9 +3,9 @@
 //! that cannot be sent is dropped and counted, never a reason to stop acting, and none is made
 //! when the run has no page (`watch.enabled = false`).
 
+use protocol::Config;
 use protocol::transport::{PreviewPublisher, PreviewView, Transport};
 use protocol::wire::{Preview, PreviewHeader, PreviewLayout};
-use protocol::Config;
 
 pub struct Previews {
     publisher: Option<PreviewPublisher>,
@@ -19,9 +19,11 @@ pub struct Previews {
 
 impl Previews {
     pub fn new(transport: &Transport, config: &Config, id: u32, incarnation: u64) -> Previews {
-        let publisher = config.watch.enabled.then(|| transport.preview_publisher()).and_then(|p| {
-            p.map_err(|e| tracing::warn!(id, "no previews for the live page: {e}")).ok()
-        });
+        let publisher = config
+            .watch
+            .enabled
+            .then(|| transport.preview_publisher())
+            .and_then(|p| p.map_err(|e| tracing::warn!(id, "no previews for the live page: {e}")).ok());
         Previews { publisher, layout: PreviewLayout::new(config), every: config.watch.preview_every, id, incarnation, failed: 0 }
     }
 

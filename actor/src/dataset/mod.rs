@@ -40,8 +40,8 @@
 //! [`protocol::dataset::TransferSet::load`]. See also docs/datasets.md.
 
 mod collector;
-mod rollout;
 mod example;
+mod rollout;
 mod writer;
 
 #[cfg(test)]
@@ -54,8 +54,8 @@ use anyhow::Context;
 use protocol::{Config, ConfigArgs};
 
 pub use collector::{Collected, Collector};
-pub use rollout::Rollout;
 pub use example::{Acted, Frame, IdExample, Window};
+pub use rollout::Rollout;
 
 use crate::playroom::{N_SHAPES, SHAPE_NAMES};
 
@@ -92,7 +92,10 @@ pub fn generate(config: &Config, out: &Path, threads: usize) -> anyhow::Result<(
             .map(|w| {
                 let progress = progress.clone();
                 scope.spawn(move || {
-                    (w..N_SHAPES).step_by(threads).map(|s| Ok((s, collect_shape(config, s, &progress)?))).collect::<anyhow::Result<Vec<_>>>()
+                    (w..N_SHAPES)
+                        .step_by(threads)
+                        .map(|s| Ok((s, collect_shape(config, s, &progress)?)))
+                        .collect::<anyhow::Result<Vec<_>>>()
                 })
             })
             .collect();
@@ -117,8 +120,8 @@ fn collect_shape(config: &Config, shape: usize, progress: &protocol::progress::P
     let mut cfg = config.playroom.clone();
     cfg.n_objects = 1;
     let e = &config.evaluation;
-    let mut rollout = Rollout::new(&cfg, shape_seed(e.dataset_seed, shape), shape)
-        .with_context(|| format!("building the playroom of shape {shape}"))?;
+    let mut rollout =
+        Rollout::new(&cfg, shape_seed(e.dataset_seed, shape), shape).with_context(|| format!("building the playroom of shape {shape}"))?;
     let mut collector = Collector::new(e, shape);
     let owed = collector.remaining();
     // A generous bound, so a playroom that cannot reach a set fails instead of running forever.

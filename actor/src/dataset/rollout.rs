@@ -1,9 +1,9 @@
 //! A random policy acting in one one-object playroom, in short episodes (the evaluation data
 //! come from a random policy in 16 one-object playrooms, one per shape).
 
+use protocol::config::PlayroomConfig;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use protocol::config::PlayroomConfig;
 
 use super::example::{Acted, Frame};
 use crate::playroom::{Playroom, PlayroomError};

@@ -4,11 +4,11 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use protocol::Config;
+use protocol::dataset::{self, DatasetError, IdSet, Labels, Manifest, SPLITS, SetKind, TransferSet, TransferSplit};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use protocol::Config;
-use protocol::dataset::{self, DatasetError, IdSet, Labels, Manifest, SPLITS, SetKind, TransferSet, TransferSplit};
 
 use super::collector::{Collected, presence_halves, shape_share, split_sizes};
 use super::example::{Frame, IdExample};
@@ -41,7 +41,10 @@ fn manifest(config: &Config, kind: SetKind, count: usize, splits: Vec<(String, u
             files.insert(format!("<split>/{}", dataset::LABELS_U32), "u32 [N]: 1 object in view, 0 not a pixel of it shows".into());
         }
         SetKind::Localization => {
-            files.insert(format!("<split>/{}", dataset::LABELS_F32), "f32 [N,2]: object pixel centroid (x right, y down, from the top-left)".into());
+            files.insert(
+                format!("<split>/{}", dataset::LABELS_F32),
+                "f32 [N,2]: object pixel centroid (x right, y down, from the top-left)".into(),
+            );
         }
         SetKind::Recognition => {
             files.insert(format!("<split>/{}", dataset::LABELS_U32), "u32 [N]: shape id 0..16".into());

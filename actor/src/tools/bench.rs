@@ -6,9 +6,9 @@
 use std::time::Instant;
 
 use anyhow::Context;
+use protocol::ConfigArgs;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use protocol::ConfigArgs;
 
 use super::step_bench;
 use crate::actor_loop::episodes::{Ending, Episodes};
@@ -68,8 +68,15 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             playroom.step(a);
         }
     });
-    println!("profile {} ({}x{}, {} object(s), {} substeps), adapter {}", config.profile, p.image_width,
-        p.image_height, p.n_objects, p.substeps, playroom.adapter_name());
+    println!(
+        "profile {} ({}x{}, {} object(s), {} substeps), adapter {}",
+        config.profile,
+        p.image_width,
+        p.image_height,
+        p.n_objects,
+        p.substeps,
+        playroom.adapter_name()
+    );
     println!("{:<28} {:>12} {:>12}", "", "steps/s", "ms/step");
     for (name, r) in [("physics only", physics), ("render only (incl. readback)", render), ("physics + render", both)] {
         println!("{name:<28} {r:>12.0} {:>12.3}", 1000.0 / r);
@@ -140,7 +147,10 @@ fn cold_against_warm(config: &protocol::Config, steps: usize) -> anyhow::Result<
     let rate = |runs: &[Stages]| runs.iter().map(Stages::steps_per_s).sum::<f64>() / runs.len() as f64;
     let stage_ms = |runs: &[Stages], i: usize| runs.iter().map(|s| s.rows()[i].1).sum::<f64>() / runs.len() as f64;
     let (w, c) = (rate(&warm), rate(&cold));
-    println!("the same step, last-level cache flushed every {turn} steps (one turn): {c:.0} steps/s against {w:.0} warm, {:.3}x the CPU", w / c);
+    println!(
+        "the same step, last-level cache flushed every {turn} steps (one turn): {c:.0} steps/s against {w:.0} warm, {:.3}x the CPU",
+        w / c
+    );
     for (i, (stage, _)) in warm[0].rows().into_iter().enumerate() {
         println!("  {stage:<26} {:>8.3} ms warm {:>8.3} ms cold", stage_ms(&warm, i), stage_ms(&cold, i));
     }
@@ -211,7 +221,14 @@ fn occupancy(playroom: &mut Playroom, rng: &mut ChaCha8Rng, steps: usize, scenes
         .iter()
         .enumerate()
         .filter(|(_, b)| b[0] > 0)
-        .map(|(i, b)| format!("{:.1}–{}: {:.1}%", 0.5 * i as f64, if i == 5 { "∞".to_string() } else { format!("{:.1}", 0.5 * (i + 1) as f64) }, 100.0 * b[1] as f64 / b[0] as f64))
+        .map(|(i, b)| {
+            format!(
+                "{:.1}–{}: {:.1}%",
+                0.5 * i as f64,
+                if i == 5 { "∞".to_string() } else { format!("{:.1}", 0.5 * (i + 1) as f64) },
+                100.0 * b[1] as f64 / b[0] as f64
+            )
+        })
         .collect();
     println!("  object in view by distance (m): {}", bins.join(", "));
     let t = episodes.take();

@@ -74,10 +74,20 @@ pub fn plan(area: &Area, room: &PlayroomConfig, view: &PlanView) -> Result<()> {
     let t = view.truth;
     let agent = at(t.agent_position[0], t.agent_position[1]);
     let play = t.is_play_state();
-    drawn(area.draw(&Circle::new(agent, (room.delta * scale) as i32, if play { PLAY.stroke_width(1) } else { RGBColor(90, 96, 107).stroke_width(1) })))?;
+    drawn(area.draw(&Circle::new(
+        agent,
+        (room.delta * scale) as i32,
+        if play { PLAY.stroke_width(1) } else { RGBColor(90, 96, 107).stroke_width(1) },
+    )))?;
     for o in &t.objects[..(t.n_objects as usize).min(t.objects.len())] {
         let p = at(o.position[0], o.position[2]);
-        let colour = if o.actionable == 1 { PLAY } else if o.in_view == 1 { RGBColor(217, 211, 108) } else { RGBColor(176, 181, 189) };
+        let colour = if o.actionable == 1 {
+            PLAY
+        } else if o.in_view == 1 {
+            RGBColor(217, 211, 108)
+        } else {
+            RGBColor(176, 181, 189)
+        };
         drawn(area.draw(&Circle::new(p, (0.2 * scale) as i32, colour.filled())))?;
         let name = SHAPE_NAMES.get(o.shape_id as usize).copied().unwrap_or("?");
         // The name on the side with room for it.

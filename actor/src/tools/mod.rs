@@ -5,8 +5,8 @@ pub mod bench;
 pub mod canvas;
 pub mod replay;
 pub mod score;
-pub mod shapes;
 pub mod selfpred;
+pub mod shapes;
 pub mod snapshot;
 pub mod step_bench;
 

@@ -9,8 +9,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbImage};
-use plotters::prelude::*;
 use model::{Encoding, Policy};
+use plotters::prelude::*;
 use protocol::ConfigArgs;
 use tch::Tensor;
 
@@ -54,7 +54,8 @@ pub fn replay(args: &ReplayArgs) -> Result<()> {
     let config = args.config.load()?;
     canvas::register_font()?;
     let models = super::trained_models(&config, &args.weights, args.seed)?;
-    let label = args.label.clone().unwrap_or_else(|| args.weights.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
+    let label =
+        args.label.clone().unwrap_or_else(|| args.weights.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
     let policy = Policy::new(&config);
     let p = &config.playroom;
     let mut playroom = Playroom::new(p, args.seed, None).context("building the playroom")?;
@@ -91,9 +92,23 @@ pub fn replay(args: &ReplayArgs) -> Result<()> {
                 None if config.model.variant.uses_self_model_policy() => "a scene's first step: a random action".into(),
                 None => "random policy".into(),
             };
-            let state = if truth.is_play_state() { "play state" } else if truth.n_in_view > 0 { "object in view" } else { "no object in view" };
+            let state = if truth.is_play_state() {
+                "play state"
+            } else if truth.n_in_view > 0 {
+                "object in view"
+            } else {
+                "no object in view"
+            };
             let title = format!("{} · {label} · step {step}", config.model.variant);
-            let picture = compose(&playroom, &config.playroom, &truth, trail.make_contiguous(), (width, height, side, scale), &title, &format!("{state} · {sigma}"))?;
+            let picture = compose(
+                &playroom,
+                &config.playroom,
+                &truth,
+                trail.make_contiguous(),
+                (width, height, side, scale),
+                &title,
+                &format!("{state} · {sigma}"),
+            )?;
             let rgba = image::DynamicImage::ImageRgb8(picture).into_rgba8();
             gif.encode_frame(Frame::from_parts(rgba, 0, 0, delay)).context("encoding a GIF frame")?;
         }
@@ -108,7 +123,10 @@ pub fn replay(args: &ReplayArgs) -> Result<()> {
     protocol::atomic::write(&args.out, &bytes_out).with_context(|| format!("writing {}", args.out.display()))?;
     println!(
         "{} steps of {} -> {} (play state {:.1}% of the steps)",
-        args.steps, config.model.variant, args.out.display(), 100.0 * play_steps as f64 / args.steps as f64
+        args.steps,
+        config.model.variant,
+        args.out.display(),
+        100.0 * play_steps as f64 / args.steps as f64
     );
     Ok(())
 }

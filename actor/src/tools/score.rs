@@ -35,7 +35,12 @@ pub fn score(args: &ScoreArgs) -> Result<()> {
     let models = super::trained_models(&config, &args.weights, 0)?;
     let (h, w, a) = (config.playroom.image_height as i64, config.playroom.image_width as i64, config.action_dim() as i64);
     let frames = std::fs::read(&args.frames).with_context(|| format!("reading {}", args.frames.display()))?;
-    anyhow::ensure!(frames.len() as i64 == 2 * h * w * 3, "{}: {} bytes, expected 2 frames of {h}x{w}x3", args.frames.display(), frames.len());
+    anyhow::ensure!(
+        frames.len() as i64 == 2 * h * w * 3,
+        "{}: {} bytes, expected 2 frames of {h}x{w}x3",
+        args.frames.display(),
+        frames.len()
+    );
     let raw = std::fs::read(&args.candidates).with_context(|| format!("reading {}", args.candidates.display()))?;
     anyhow::ensure!(!raw.is_empty() && raw.len() as i64 % (4 * a) == 0, "{}: not K x {a} f32", args.candidates.display());
     let values: Vec<f32> = raw.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();

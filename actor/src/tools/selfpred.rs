@@ -15,15 +15,15 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use image::RgbImage;
-use plotters::prelude::*;
-use serde::Serialize;
-use protocol::config::PlayroomConfig;
-use model::maps::{axis_value, cell_of, SelfPredMaps, FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, YAW};
+use model::maps::{FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, SelfPredMaps, YAW, axis_value, cell_of};
 use model::{Encoding, Policy};
-use protocol::{run_dir, ConfigArgs, GroundTruth};
+use plotters::prelude::*;
+use protocol::config::PlayroomConfig;
+use protocol::{ConfigArgs, GroundTruth, run_dir};
+use serde::Serialize;
 use tch::Tensor;
 
-use super::canvas::{self, drawn, Area, PlanView};
+use super::canvas::{self, Area, PlanView, drawn};
 use crate::playroom::Playroom;
 
 /// Options of `actor selfpred`.
@@ -175,7 +175,13 @@ fn figure5(shots: &[Shot], room: &PlayroomConfig, g: usize, top: f32, every: usi
                 drawn(plan.draw(&Circle::new(at(x, z), 2, colour(v / top).filled())))?;
             }
         }
-        canvas::text(&root, &format!("ego-motion maps every {every} steps around the agent (dot: where (v, ω) leads in 1 s; colour: σ, 0..{top:.1})"), (6, 8), 13, canvas::TEXT)?;
+        canvas::text(
+            &root,
+            &format!("ego-motion maps every {every} steps around the agent (dot: where (v, ω) leads in 1 s; colour: σ, 0..{top:.1})"),
+            (6, 8),
+            13,
+            canvas::TEXT,
+        )?;
         drawn(root.present())?;
     }
     RgbImage::from_raw(side, side + 30, buf).context("an RGB buffer of the figure's size")
@@ -234,7 +240,8 @@ pub fn selfpred(args: &SelfPredArgs) -> anyhow::Result<()> {
     let fig5 = args.out.join(run_dir::SELFPRED_FIGURE5_PNG);
     figure5(&shots, p, g, top, every)?.save(&fig5).with_context(|| format!("writing {}", fig5.display()))?;
     let maps = args.out.join(run_dir::SELFPRED_MAPS_JSON);
-    protocol::atomic::write(&maps, serde_json::to_string_pretty(&summary)?.as_bytes()).with_context(|| format!("writing {}", maps.display()))?;
+    protocol::atomic::write(&maps, serde_json::to_string_pretty(&summary)?.as_bytes())
+        .with_context(|| format!("writing {}", maps.display()))?;
     println!(
         "{} steps -> {} (frame | σ over forward speed × yaw rate | σ over force z × force x on slot 0; colour scale 0..{top:.3}) and {}",
         summary.len(),

@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use protocol::{ConfigArgs, GroundTruth};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use protocol::{ConfigArgs, GroundTruth};
 
 use crate::playroom::Playroom;
 

@@ -8,8 +8,8 @@
 //! what an actor in the running system finds after each turn, since between two of its turns the
 //! learner's update and the other actors' turns have run (issue 14, item 2).
 
-use protocol::transport::Transport;
 use protocol::Config;
+use protocol::transport::Transport;
 
 use crate::actor_loop::ActorLoop;
 use crate::stages::Stages;
@@ -73,7 +73,12 @@ fn last_level_cache_bytes() -> usize {
         let text = std::fs::read_to_string(entry.path().join("size")).ok()?;
         let text = text.trim();
         let (digits, unit) = text.split_at(text.find(|c: char| !c.is_ascii_digit()).unwrap_or(text.len()));
-        let scale = match unit { "K" => 1 << 10, "M" => 1 << 20, "" => 1, _ => return None };
+        let scale = match unit {
+            "K" => 1 << 10,
+            "M" => 1 << 20,
+            "" => 1,
+            _ => return None,
+        };
         Some(digits.parse::<usize>().ok()? * scale)
     });
     sizes.max().unwrap_or(32 << 20)

@@ -17,11 +17,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use measure::{measure, sample_slice, Figures};
-use serde_json::{json, Map, Value};
+use measure::{Figures, measure, sample_slice};
+use protocol::Config;
 use protocol::transport::Transport;
 use protocol::wire::SliceLayout;
-use protocol::Config;
+use serde_json::{Map, Value, json};
 
 #[derive(Parser)]
 struct Args {
@@ -109,7 +109,10 @@ fn main() -> anyhow::Result<()> {
         println!("  remote (bridge+zenoh TCP)  p50 {:8.1} µs  p99 {:8.1} µs  {:8.0} slices/s", remote.p50_us, remote.p99_us, remote.per_s);
         println!(
             "  added latency p50 {:.1} µs ({:.1}x local); remote throughput {:.2} of local, {:.1} MB/s",
-            remote.p50_us - local.p50_us, remote.p50_us / local.p50_us, remote.per_s / local.per_s, remote.per_s * bytes as f64 / 1e6
+            remote.p50_us - local.p50_us,
+            remote.p50_us / local.p50_us,
+            remote.per_s / local.per_s,
+            remote.per_s * bytes as f64 / 1e6
         );
         for (way, f) in [("local", local), ("remote", remote)] {
             out.insert(format!("bridge_{way}_p50_us_slice_{profile}"), json!(f.p50_us));

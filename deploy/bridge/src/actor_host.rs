@@ -11,7 +11,7 @@ use protocol::wire::SliceLayout;
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
-use crate::{envelope, layout_of, Counters, Direction, Keys};
+use crate::{Counters, Direction, Keys, envelope, layout_of};
 
 /// This host's two directions, each a thread of its own.
 pub const DIRECTIONS: [(&str, Direction); 2] = [("slices-out", slices_out), ("weights-in", weights_in)];

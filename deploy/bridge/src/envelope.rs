@@ -4,7 +4,7 @@
 //! it, so a message another host would refuse is refused, counted and never forwarded.
 
 use bytemuck::Pod;
-use protocol::wire::{ProgressHeader, SliceError, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
+use protocol::wire::{FORMAT_VERSION, ProgressHeader, SliceError, SliceHeader, SliceLayout, WeightsHeader};
 
 /// First bytes of every bridge message; a bump means an incompatible envelope.
 pub const MAGIC: [u8; 4] = *b"PRB1";

@@ -13,7 +13,7 @@ use zenoh::bytes::ZBytes;
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
-use crate::{envelope, layout_of, Counters, Direction, Keys};
+use crate::{Counters, Direction, Keys, envelope, layout_of};
 
 /// This host's two directions, each a thread of its own.
 pub const DIRECTIONS: [(&str, Direction); 2] = [("slices-in", slices_in), ("weights-out", weights_out)];
@@ -26,7 +26,8 @@ fn slices_in(config: &Config, session: &Session, keys: &Keys, counters: &Counter
     let notifier = transport.history_notifier()?;
     let layout = SliceLayout::new(config);
     let mut publishers: HashMap<u32, HistoryPublisher> = HashMap::new();
-    let subscriber = session.declare_subscriber(&keys.history).wait().map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.history))?;
+    let subscriber =
+        session.declare_subscriber(&keys.history).wait().map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.history))?;
 
     while !stop.load(Ordering::Relaxed) {
         let Some(sample) = subscriber.recv_timeout(Duration::from_millis(100)).map_err(|e| anyhow::anyhow!("{e}"))? else {
@@ -67,8 +68,13 @@ fn weights_out(config: &Config, session: &Session, keys: &Keys, counters: &Count
         move |e| anyhow::anyhow!("{what}: {e}")
     }
     // Weights may drop under congestion (the next update brings newer ones); credits must not.
-    let weights_pub = session.declare_publisher(&keys.weights).congestion_control(CongestionControl::Drop).wait().map_err(zerr("weights publisher"))?;
-    let progress_pub = session.declare_publisher(&keys.progress).congestion_control(CongestionControl::Block).wait().map_err(zerr("progress publisher"))?;
+    let weights_pub =
+        session.declare_publisher(&keys.weights).congestion_control(CongestionControl::Drop).wait().map_err(zerr("weights publisher"))?;
+    let progress_pub = session
+        .declare_publisher(&keys.progress)
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(zerr("progress publisher"))?;
     let queryable = session.declare_queryable(format!("{}/*", keys.latest)).wait().map_err(zerr("latest queryable"))?;
     let layout = layout_of(config).to_string();
     // The newest weights (with their policy version) and credits, for actor hosts that ask.

@@ -18,12 +18,12 @@
 mod plan;
 mod progress;
 
-use std::path::{Path, PathBuf};
 use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 
 use crate::run_dir;
 
@@ -89,20 +89,30 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
         let mut state = RunState::read(&plan, run);
         let mut sets = plan.plan.sets_for(run);
         if !state.trained()
-            && let Some(from) = &run.c_from {
-                let c = steps.calibrated_c(&plan, from)?;
-                sets.push(format!("policy.loss_bins=[{}]", loss_bins(c, from.edges)));
-            }
+            && let Some(from) = &run.c_from
+        {
+            let c = steps.calibrated_c(&plan, from)?;
+            sets.push(format!("policy.loss_bins=[{}]", loss_bins(c, from.edges)));
+        }
         if let Some(source) = run.continues.as_deref().and_then(|name| plan.run(name))
-            && state.done == 0 {
-                continue_from(&plan.run_dir(source), &dir).with_context(|| format!("{}: starting from {}", run.name, source.name))?;
-                state = RunState::read(&plan, run);
-            }
+            && state.done == 0
+        {
+            continue_from(&plan.run_dir(source), &dir).with_context(|| format!("{}: starting from {}", run.name, source.name))?;
+            state = RunState::read(&plan, run);
+        }
         while !state.trained() {
             if steps.should_stop() {
                 return stopped(&states(), &failed);
             }
-            println!("==> training {} ({}, seed {}) from {} to {} updates in {}", run.name, run.variant, run.seed, state.done, run.updates, dir.display());
+            println!(
+                "==> training {} ({}, seed {}) from {} to {} updates in {}",
+                run.name,
+                run.variant,
+                run.seed,
+                state.done,
+                run.updates,
+                dir.display()
+            );
             steps.train(&plan, &sets, config, &dir, args.actors)?;
             let before = state.done;
             state = RunState::read(&plan, run);
@@ -110,7 +120,12 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
                 return stopped(&states(), &failed);
             }
             if state.done <= before && !state.trained() {
-                bail!("{}: `learner launch` ended without progress ({} updates); see {}", run.name, state.done, run_dir::logs(&dir).display());
+                bail!(
+                    "{}: `learner launch` ended without progress ({} updates); see {}",
+                    run.name,
+                    state.done,
+                    run_dir::logs(&dir).display()
+                );
             }
         }
         if !args.skip_eval && !state.evaluated {
@@ -130,7 +145,8 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
                 continue;
             }
             prune_to_newest(&run_dir::checkpoints(&dir));
-            progress::mark_evaluated(&dir, state.done).with_context(|| format!("writing {}", dir.join(run_dir::EVALUATED_JSON).display()))?;
+            progress::mark_evaluated(&dir, state.done)
+                .with_context(|| format!("writing {}", dir.join(run_dir::EVALUATED_JSON).display()))?;
             // After the mark: a failed video is made again by the next call's first pass, without
             // probing the run again.
             if let Err(e) = steps.views(&dir, &run.name, state.done) {

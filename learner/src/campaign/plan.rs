@@ -36,8 +36,8 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
 use protocol::{Config, ConfigError};
+use serde::Deserialize;
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -148,7 +148,8 @@ impl LoadedPlan {
         let mut configs: Vec<Config> = Vec::new();
         for (i, run) in plan.runs.iter().enumerate() {
             let refuse = |message: String| PlanError::Run { path: path.into(), run: run.name.clone(), message };
-            if run.name.is_empty() || !run.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) || run.name.starts_with('.') {
+            if run.name.is_empty() || !run.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) || run.name.starts_with('.')
+            {
                 return Err(refuse("name must be letters, digits, '-', '_' or '.', not starting with '.'".into()));
             }
             if plan.runs[..i].iter().any(|r| r.name == run.name) {
@@ -157,7 +158,9 @@ impl LoadedPlan {
             if run.updates == 0 {
                 return Err(refuse("updates must be at least 1".into()));
             }
-            if let Some(owned) = plan.set.iter().chain(&run.set).find(|a| OWNED_KEYS.iter().any(|k| a.split('=').next().map(str::trim) == Some(*k))) {
+            if let Some(owned) =
+                plan.set.iter().chain(&run.set).find(|a| OWNED_KEYS.iter().any(|k| a.split('=').next().map(str::trim) == Some(*k)))
+            {
                 return Err(refuse(format!("set `{owned}`: the campaign sets this from the run's variant, seed and updates")));
             }
             if let Some(from) = &run.c_from {
@@ -166,7 +169,8 @@ impl LoadedPlan {
                 if !configs[twin].evaluation.record_losses {
                     return Err(refuse(format!("c_from: `{}` does not record its losses (set evaluation.record_losses=true)", from.run)));
                 }
-                if let Some(set) = plan.set.iter().chain(&run.set).find(|a| a.split('=').next().map(str::trim) == Some("policy.loss_bins")) {
+                if let Some(set) = plan.set.iter().chain(&run.set).find(|a| a.split('=').next().map(str::trim) == Some("policy.loss_bins"))
+                {
                     return Err(refuse(format!("set `{set}`: C comes from c_from")));
                 }
             }
@@ -184,15 +188,20 @@ impl LoadedPlan {
                     return Err(refuse(format!("continues: updates ({}) must be more than `{name}`'s {}", run.updates, source.updates)));
                 }
                 if run.table {
-                    return Err(refuse(format!("continues: set table = false (this run repeats `{name}`'s seed, which the table already holds)")));
+                    return Err(refuse(format!(
+                        "continues: set table = false (this run repeats `{name}`'s seed, which the table already holds)"
+                    )));
                 }
                 if source.c_from.is_some() || run.c_from.is_some() {
                     return Err(refuse("continues: not with c_from (the continued run's C would have to be found again)".into()));
                 }
             }
             // A c_from run is checked with the profile's C; it trains with the calibrated one.
-            let config = Config::load(&plan.config, &plan.sets_for(run))
-                .map_err(|source| PlanError::Config { path: path.into(), run: run.name.clone(), source })?;
+            let config = Config::load(&plan.config, &plan.sets_for(run)).map_err(|source| PlanError::Config {
+                path: path.into(),
+                run: run.name.clone(),
+                source,
+            })?;
             if let Some(from) = &run.c_from {
                 if from.relative == Some(0) {
                     return Err(refuse("c_from: relative must be at least 1 update".into()));
@@ -275,7 +284,9 @@ mod tests {
 
     #[test]
     fn a_plan_resolves_every_run_to_its_variant_seed_and_target() {
-        let (dir, path) = write_plan(&format!("{RUN}\n[[run]]\nname = \"ID-RP-s0\"\nvariant = \"ID-RP\"\nseed = 0\nupdates = 30\nset = [\"policy.beta=2.0\"]\n"));
+        let (dir, path) = write_plan(&format!(
+            "{RUN}\n[[run]]\nname = \"ID-RP-s0\"\nvariant = \"ID-RP\"\nseed = 0\nupdates = 30\nset = [\"policy.beta=2.0\"]\n"
+        ));
         let plan = LoadedPlan::load(&path).unwrap();
         assert_eq!(plan.configs.len(), 2);
         let (a, b) = (&plan.configs[0], &plan.configs[1]);
@@ -295,13 +306,17 @@ mod tests {
         assert!(plan.run("twin").is_some_and(|r| r.c_from.is_none()));
         assert_eq!(from.relative, None);
         // C in batch medians, calibrated on losses over their window's median.
-        let body = format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 2, relative = 80 }}\nset = [\"policy.loss_scale=\\\"batch_median\\\"\"]\n");
+        let body = format!(
+            "{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 2, relative = 80 }}\nset = [\"policy.loss_scale=\\\"batch_median\\\"\"]\n"
+        );
         let (_dir, path) = write_plan(&body);
         let plan = LoadedPlan::load(&path).unwrap();
         assert_eq!(plan.plan.runs[1].c_from.as_ref().unwrap().relative, Some(80));
         assert_eq!(plan.plan.runs[1].c_from.as_ref().unwrap().edges, 1, "one bin unless asked");
         // Three bins, for two objects.
-        let body = format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 2, edges = 3 }}\n");
+        let body = format!(
+            "{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 2, edges = 3 }}\n"
+        );
         let (_dir, path) = write_plan(&body);
         assert_eq!(LoadedPlan::load(&path).unwrap().plan.runs[1].c_from.as_ref().unwrap().edges, 3);
     }
@@ -310,11 +325,17 @@ mod tests {
 
     #[test]
     fn a_continued_run_trains_with_the_earlier_runs_overrides_then_its_own() {
-        let body = format!("{RUN}set = [\"policy.beta=2.0\", \"evaluation.record_losses=true\"]\n{LONG}set = [\"evaluation.record_losses=false\"]\n");
+        let body = format!(
+            "{RUN}set = [\"policy.beta=2.0\", \"evaluation.record_losses=true\"]\n{LONG}set = [\"evaluation.record_losses=false\"]\n"
+        );
         let (_dir, path) = write_plan(&body);
         let plan = LoadedPlan::load(&path).unwrap();
         let long = &plan.configs[1];
-        assert_eq!((long.training.seed, long.training.max_updates, long.policy.beta), (1, Some(40), 2.0), "the earlier run's overrides carry over");
+        assert_eq!(
+            (long.training.seed, long.training.max_updates, long.policy.beta),
+            (1, Some(40), 2.0),
+            "the earlier run's overrides carry over"
+        );
         assert!(!long.evaluation.record_losses, "and its own come after them");
         assert!(plan.configs[0].evaluation.record_losses);
         assert_eq!(plan.plan.runs[1].continues.as_deref(), Some("ID-SP-s1"));
@@ -330,18 +351,46 @@ mod tests {
             ("[[run]]\nname = \"a\"\nvariant = \"XX-SP\"\nseed = 0\nupdates = 1\n", "model.variant"),
             ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"policy.beta=-1\"]\n", "policy.beta"),
             ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nminutes = 3\n", "unknown field `minutes`"),
-            ("[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"training.max_updates=9\"]\n", "the campaign sets this"),
+            (
+                "[[run]]\nname = \"a\"\nvariant = \"ID-SP\"\nseed = 0\nupdates = 1\nset = [\"training.max_updates=9\"]\n",
+                "the campaign sets this",
+            ),
             (&format!("{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n") as &str, "`twin` is not an earlier run"),
             (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n") as &str, "does not record its losses"),
-            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_bins=[0.5]\"]\n") as &str, "C comes from c_from"),
+            (
+                &format!(
+                    "{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_bins=[0.5]\"]\n"
+                ) as &str,
+                "C comes from c_from",
+            ),
             (&format!("{TWIN}{RUN}c_from = {{ run = \"twin\" }}\n") as &str, "min_policy_version"),
-            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0, relative = 80 }}\n") as &str, "set policy.loss_scale"),
-            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_scale=\\\"batch_median\\\"\"]\n") as &str, "add `relative"),
-            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0, edges = 2 }}\n") as &str, "edges must be 1 or 3"),
+            (
+                &format!(
+                    "{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0, relative = 80 }}\n"
+                ) as &str,
+                "set policy.loss_scale",
+            ),
+            (
+                &format!(
+                    "{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\nset = [\"policy.loss_scale=\\\"batch_median\\\"\"]\n"
+                ) as &str,
+                "add `relative",
+            ),
+            (
+                &format!(
+                    "{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0, edges = 2 }}\n"
+                ) as &str,
+                "edges must be 1 or 3",
+            ),
             (&format!("{RUN}continues = \"later\"\n") as &str, "continues: `later` is not an earlier run"),
             (&format!("{RUN}{}", LONG.replace("seed = 1", "seed = 2")) as &str, "keeps its variant and seed"),
             (&format!("{RUN}{}", LONG.replace("updates = 40", "updates = 20")) as &str, "must be more than `ID-SP-s1`'s 20"),
-            (&format!("{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n{LONG}") as &str, "not with c_from"),
+            (
+                &format!(
+                    "{TWIN}set = [\"evaluation.record_losses=true\"]\n{RUN}c_from = {{ run = \"twin\", min_policy_version = 0 }}\n{LONG}"
+                ) as &str,
+                "not with c_from",
+            ),
             (&format!("{RUN}{}", LONG.replace("table = false\n", "")) as &str, "set table = false"),
         ];
         for (body, expected) in cases {

@@ -26,7 +26,14 @@ impl RunState {
     pub fn read(plan: &LoadedPlan, run: &RunPlan) -> RunState {
         let dir = plan.run_dir(run);
         let done = checkpoint::list(&run_dir::checkpoints(&dir)).first().and_then(|p| checkpoint::version_of(p)).unwrap_or(0);
-        RunState { name: run.name.clone(), target: run.updates, done, rate: rate(&dir), evaluated: evaluated_at(&dir) == Some(done) && done > 0, dir }
+        RunState {
+            name: run.name.clone(),
+            target: run.updates,
+            done,
+            rate: rate(&dir),
+            evaluated: evaluated_at(&dir) == Some(done) && done > 0,
+            dir,
+        }
     }
 
     pub fn trained(&self) -> bool {

@@ -13,8 +13,8 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use serde::Serialize;
 use protocol::wire::{HistorySlice, SliceHeader, SliceLayout};
+use serde::Serialize;
 
 use crate::run_dir::{self, LossRow};
 
@@ -168,14 +168,28 @@ fn windows_table(windows: &[Window], bins: &[f64]) -> String {
     let edges: Vec<String> = bins.iter().map(|c| format!("{c}")).collect();
     let mut s = format!(
         "losses over training against C = {{{}}} (share above each edge; play share of the recorded steps)\n{:>13} {:>7} {:>6} {:>9} {:>9}  {:<16} {:<16}\n",
-        edges.join(", "), "updates", "steps", "play", "ego med", "play med", "ego > C", "play > C"
+        edges.join(", "),
+        "updates",
+        "steps",
+        "play",
+        "ego med",
+        "play med",
+        "ego > C",
+        "play > C"
     );
-    let pct = |v: &[f64]| v.iter().map(|x| if x.is_nan() { "-".into() } else { format!("{:.1}%", 100.0 * x) }).collect::<Vec<_>>().join(" ");
+    let pct =
+        |v: &[f64]| v.iter().map(|x| if x.is_nan() { "-".into() } else { format!("{:.1}%", 100.0 * x) }).collect::<Vec<_>>().join(" ");
     for w in windows {
         let n = w.ego_count + w.play_count;
         s += &format!(
             "{:>6}-{:<6} {n:>7} {:>5.1}% {:>9.4} {:>9.4}  {:<16} {:<16}\n",
-            w.from, w.to, 100.0 * w.play_count as f64 / n as f64, w.ego_median, w.play_median, pct(&w.ego_above), pct(&w.play_above)
+            w.from,
+            w.to,
+            100.0 * w.play_count as f64 / n as f64,
+            w.ego_median,
+            w.play_median,
+            pct(&w.ego_above),
+            pct(&w.play_above)
         );
     }
     s
@@ -323,7 +337,15 @@ pub fn histogram(ego: &[f64], play: &[f64], bins: usize) -> String {
     let mut s = format!("{:>19}  {:<30} {:>6}  {:<30} {:>6}\n", "loss", "ego-motion", "", "play", "");
     for b in 0..bins {
         let from = lo + b as f64 * width;
-        s += &format!("{:>8.4}-{:<10.4} {:<30} {:>5.1}%  {:<30} {:>5.1}%\n", from, from + width, bar(e[b]), 100.0 * e[b], bar(p[b]), 100.0 * p[b]);
+        s += &format!(
+            "{:>8.4}-{:<10.4} {:<30} {:>5.1}%  {:<30} {:>5.1}%\n",
+            from,
+            from + width,
+            bar(e[b]),
+            100.0 * e[b],
+            bar(p[b]),
+            100.0 * p[b]
+        );
     }
     s
 }
@@ -343,7 +365,10 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     let proposal = propose(&ego, &play, args.tail);
     let (bins, windows) = if args.windows > 0 {
         let config = run_dir::config_toml(&args.run_dir);
-        let bins = protocol::Config::load(&config, &[]).with_context(|| format!("reading the run's loss bins from {}", config.display()))?.policy.loss_bins;
+        let bins = protocol::Config::load(&config, &[])
+            .with_context(|| format!("reading the run's loss bins from {}", config.display()))?
+            .policy
+            .loss_bins;
         let windows = windows(&records, args.windows, &bins);
         (bins, windows)
     } else {
@@ -377,7 +402,8 @@ pub fn calibrate(args: &CalibrateArgs) -> Result<Calibration> {
     }
     let path = args.run_dir.join(if args.relative.is_some() { run_dir::CALIBRATION_RELATIVE_JSON } else { run_dir::CALIBRATION_JSON });
     // Atomic: the campaign reads it back (`proposed_c`) to train the next run with.
-    protocol::atomic::write(&path, (serde_json::to_string_pretty(&calibration)? + "\n").as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+    protocol::atomic::write(&path, (serde_json::to_string_pretty(&calibration)? + "\n").as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
     println!("wrote {}", path.display());
     Ok(calibration)
 }
@@ -483,7 +509,10 @@ mod tests {
         for (got, want) in rel.iter().zip([0.5, 1.0, 4.0, 0.5, 1.0, 4.0]) {
             assert!((got - want).abs() < 1e-12, "{rel:?}");
         }
-        assert_eq!(relative(&records, 10).iter().map(|r| (r.policy_version, r.play)).collect::<Vec<_>>(), records.iter().map(|r| (r.policy_version, r.play)).collect::<Vec<_>>());
+        assert_eq!(
+            relative(&records, 10).iter().map(|r| (r.policy_version, r.play)).collect::<Vec<_>>(),
+            records.iter().map(|r| (r.policy_version, r.play)).collect::<Vec<_>>()
+        );
     }
 
     #[test]

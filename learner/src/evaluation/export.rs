@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use model::Trainer;
 
-use crate::checkpoint;
 use crate::EvalArgs;
+use crate::checkpoint;
 
 /// Options of `learner export`.
 #[derive(Debug, Clone, clap::Args)]
@@ -50,10 +50,8 @@ mod tests {
         let run = tempfile::tempdir().unwrap();
         let config = protocol::testing::smoke(&[]);
         config.write_resolved(run.path()).unwrap();
-        let args = ExportArgs {
-            run: EvalArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] },
-            out: None,
-        };
+        let args =
+            ExportArgs { run: EvalArgs { run_dir: run.path().to_path_buf(), checkpoint: None, config: None, sets: vec![] }, out: None };
         assert!(export(&args).is_err(), "no checkpoint yet");
 
         tch::manual_seed(11);

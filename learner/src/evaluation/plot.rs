@@ -13,10 +13,11 @@ use anyhow::{Context, Result};
 use plotters::prelude::*;
 use protocol::Config;
 
-use crate::run_dir::{self, col, Table};
+use crate::run_dir::{self, Table, col};
 
 /// The figures `learner plot` can draw, by file stem, in the order a report shows them.
-pub const FIGURES: &[&str] = &["wm_loss", "lf_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"];
+pub const FIGURES: &[&str] =
+    &["wm_loss", "lf_loss", "play_frequency", "validation_easy", "validation_hard", "play2_frequency", "mean_distance"];
 
 /// The file of figure `name` (one of [`FIGURES`]) in the output directory.
 pub fn figure_png(name: &str) -> String {
@@ -65,7 +66,10 @@ impl Scale {
             Scale::Linear => curves,
             Scale::Log10 => curves
                 .into_iter()
-                .map(|s| Series { label: s.label, points: s.points.into_iter().filter(|p| p.1 > 0.0).map(|(x, y)| (x, y.log10())).collect() })
+                .map(|s| Series {
+                    label: s.label,
+                    points: s.points.into_iter().filter(|p| p.1 > 0.0).map(|(x, y)| (x, y.log10())).collect(),
+                })
                 .filter(|s| !s.points.is_empty())
                 .collect(),
         }
@@ -130,8 +134,7 @@ fn smoothed(s: &Series, window: Option<usize>) -> Vec<(f64, f64)> {
 
 fn series(label: &str, table: &Table, x: &str, y: &str) -> Option<Series> {
     let (xs, ys) = (table.column(x)?, table.column(y)?);
-    let mut points: Vec<(f64, f64)> =
-        xs.iter().zip(ys).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
+    let mut points: Vec<(f64, f64)> = xs.iter().zip(ys).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
     // Rows arrive out of order when checkpoints are evaluated after the fact (`learner validate`).
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
     (!points.is_empty()).then(|| Series { label: label.to_string(), points })
@@ -247,8 +250,20 @@ pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
     };
     figures.push(("wm_loss", "World-model training loss (L_ID)", "loss", Scale::Linear, metric(col::LOSS_ID, false)));
     figures.push(("lf_loss", "Latent-future training loss (L_LF)", "loss (log scale)", Scale::Log10, metric(col::LOSS_LF, false)));
-    figures.push(("play_frequency", "Play-state frequency (>= 1 object actionable)", "share of steps", Scale::Linear, metric(col::PLAY_FREQUENCY, false)));
-    figures.push(("play2_frequency", "2-object frequency (2 objects actionable)", "share of steps", Scale::Linear, metric(col::PLAY2_FREQUENCY, true)));
+    figures.push((
+        "play_frequency",
+        "Play-state frequency (>= 1 object actionable)",
+        "share of steps",
+        Scale::Linear,
+        metric(col::PLAY_FREQUENCY, false),
+    ));
+    figures.push((
+        "play2_frequency",
+        "2-object frequency (2 objects actionable)",
+        "share of steps",
+        Scale::Linear,
+        metric(col::PLAY2_FREQUENCY, true),
+    ));
     figures.push(("mean_distance", "Mean agent-object distance", "metres", Scale::Linear, metric(col::MEAN_DISTANCE, true)));
     for set in ["easy", "hard"] {
         let mut curves = Vec::new();
@@ -343,7 +358,8 @@ mod tests {
 
     #[test]
     fn seeds_of_a_variant_are_one_group_drawn_around_their_mean() {
-        let curve = |label: &str, ys: &[f64]| Series { label: label.into(), points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect() };
+        let curve =
+            |label: &str, ys: &[f64]| Series { label: label.into(), points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect() };
         let g = groups(vec![curve("ID-SP", &[1.0, 2.0]), curve("ID-RP", &[0.0]), curve("ID-SP", &[3.0, 4.0, 5.0])]);
         assert_eq!(g.iter().map(|g| (g.label.as_str(), g.members.len())).collect::<Vec<_>>(), [("ID-SP", 2), ("ID-RP", 1)]);
         let mean = mean_curve(&[g[0].members[0].points.clone(), g[0].members[1].points.clone()]);
@@ -356,7 +372,8 @@ mod tests {
 
     #[test]
     fn a_log_scale_takes_log10_and_leaves_out_what_has_none() {
-        let s = |label: &str, ys: &[f64]| Series { label: label.into(), points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect() };
+        let s =
+            |label: &str, ys: &[f64]| Series { label: label.into(), points: ys.iter().enumerate().map(|(i, &y)| (i as f64, y)).collect() };
         let drawn = Scale::Log10.apply(vec![s("LF-SP", &[0.1, 0.0, 0.001, -1.0]), s("empty", &[0.0])]);
         assert_eq!(drawn.len(), 1, "a series with no positive value is dropped");
         let ys: Vec<f64> = drawn[0].points.iter().map(|p| p.1).collect();

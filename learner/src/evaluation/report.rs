@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use super::plot;
-use crate::run_dir::{self, col, Table};
+use crate::run_dir::{self, Table, col};
 
 /// What `learner report` writes into its output directory, and where it expects `learner plot`'s
 /// figures there.
@@ -114,7 +114,8 @@ pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
     let config = protocol::Config::load(&run_dir::config_toml(dir), &[]).with_context(|| format!("reading {}", dir.display()))?;
     let metrics = Table::read_or_empty(&dir.join(run_dir::METRICS_CSV));
     let name = dir.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned());
-    let mut f = RunFigures { name, variant: config.model.variant.to_string(), seed: config.training.seed, minutes, ..RunFigures::default() };
+    let mut f =
+        RunFigures { name, variant: config.model.variant.to_string(), seed: config.training.seed, minutes, ..RunFigures::default() };
     if !metrics.is_empty() {
         f.minutes = trained_minutes(&metrics).or(minutes);
         f.updates = metrics.get(metrics.len() - 1, col::UPDATE).unwrap_or(0.0) as u64;
@@ -128,7 +129,9 @@ pub fn run_figures(dir: &Path, minutes: Option<f64>) -> Result<RunFigures> {
     // checkpoint alone swings hard-set force accuracy by ±7 points.
     let validation = Table::read_or_empty(&dir.join(run_dir::VALIDATION_CSV)).sorted_by(col::UPDATE);
     f.validation = (0..validation.len())
-        .filter_map(|i| Some((validation.get(i, col::UPDATE)? as u64, validation.get(i, col::F_ACC_HARD), validation.get(i, col::TAU_ACC_HARD))))
+        .filter_map(|i| {
+            Some((validation.get(i, col::UPDATE)? as u64, validation.get(i, col::F_ACC_HARD), validation.get(i, col::TAU_ACC_HARD)))
+        })
         .collect();
     let last = validation.tail(VALIDATION_ROWS);
     f.validated_at = last.finite(col::UPDATE).into_iter().map(|u| u as u64).collect();
@@ -346,7 +349,8 @@ pub fn report(args: &ReportArgs) -> Result<()> {
     for r in &runs {
         let dir = format!("{FIGURES_DIR}/selfpred-{}", r.variant);
         if args.out.join(&dir).join(run_dir::SELFPRED_MAPS_JSON).exists() {
-            let _ = writeln!(md, "Self-prediction maps of {} (frame | σ over forward speed × yaw rate | σ over pushes): `{dir}/`\n", r.variant);
+            let _ =
+                writeln!(md, "Self-prediction maps of {} (frame | σ over forward speed × yaw rate | σ over pushes): `{dir}/`\n", r.variant);
             let _ = writeln!(md, "![selfpred {}]({dir}/{})\n", r.variant, run_dir::selfpred_step_png(16));
         }
     }
@@ -370,11 +374,7 @@ pub fn report(args: &ReportArgs) -> Result<()> {
 
 /// A run as the report names it: its directory, and the variant when the name does not say it.
 fn run_label(r: &RunFigures) -> String {
-    if r.name.is_empty() || r.name == r.variant {
-        r.variant.clone()
-    } else {
-        format!("{} ({})", r.name, r.variant)
-    }
+    if r.name.is_empty() || r.name == r.variant { r.variant.clone() } else { format!("{} ({})", r.name, r.variant) }
 }
 
 /// One line per run: when it began to attend to objects, and whether it kept on.
@@ -402,7 +402,14 @@ fn attention_section(runs: &[RunFigures]) -> String {
         };
         if let (Some(twin), Some(a)) = (random_twin(&r.variant), r.attention_vs_twin) {
             let fade = a.fade.map_or("no full window after it".into(), |f| format!("fade {f:.2}"));
-            let _ = write!(line, "; against {twin} seed {} ({:.1}%): {:.1} min, {} updates, {fade}", r.seed, 100.0 * a.twin_share, a.minutes, a.updates);
+            let _ = write!(
+                line,
+                "; against {twin} seed {} ({:.1}%): {:.1} min, {} updates, {fade}",
+                r.seed,
+                100.0 * a.twin_share,
+                a.minutes,
+                a.updates
+            );
         }
         let _ = writeln!(s, "- {} ({}, seed {}): {line}", r.name, r.variant, r.seed);
     }
@@ -428,8 +435,13 @@ mod tests {
     #[test]
     fn a_curious_run_is_timed_against_its_twin_of_the_same_seed_only() {
         let play = |f: fn(u64) -> f64| attention::points((1..=6000).map(|u| (u, u as f64, Some(f(u)))));
-        let run = |variant: &str, seed, p: Vec<attention::Point>| {
-            RunFigures { variant: variant.into(), seed, updates: 6000, attention: attention::time_to_attention(&p), play: p, ..Default::default() }
+        let run = |variant: &str, seed, p: Vec<attention::Point>| RunFigures {
+            variant: variant.into(),
+            seed,
+            updates: 6000,
+            attention: attention::time_to_attention(&p),
+            play: p,
+            ..Default::default()
         };
         let mut runs = vec![
             run("ID-SP", 0, play(|u| if u > 2000 { 0.6 } else { 0.07 })),
@@ -449,7 +461,12 @@ mod tests {
 
     #[test]
     fn seeds_of_a_variant_share_a_cell_as_mean_and_range() {
-        let run = |variant: &str, freq: f64| RunFigures { variant: variant.into(), updates: 15000, object_frequency: Some(freq), ..Default::default() };
+        let run = |variant: &str, freq: f64| RunFigures {
+            variant: variant.into(),
+            updates: 15000,
+            object_frequency: Some(freq),
+            ..Default::default()
+        };
         let runs = vec![run("ID-SP", 10.0), run("ID-SP", 20.0), run("ID-SP", 30.0), run("ID-RP", 0.5), run("ID-RP", 4.0)];
         let t = table(&runs);
         let row = t.lines().find(|l| l.starts_with("| object frequency")).unwrap();
@@ -457,7 +474,10 @@ mod tests {
         assert_eq!(cells[9], "20.0 (10.0–30.0, 3 seeds)");
         assert_eq!(cells[7], "2.2 (0.5–4.0, 2 seeds)");
         let contrast = play_contrast(&runs).unwrap();
-        assert!(contrast.contains("**no**") && contrast.contains("lowest ID-SP 10.0%") && contrast.contains("highest ID-RP 4.0%"), "{contrast}");
+        assert!(
+            contrast.contains("**no**") && contrast.contains("lowest ID-SP 10.0%") && contrast.contains("highest ID-RP 4.0%"),
+            "{contrast}"
+        );
         let runs = vec![run("ID-SP", 13.0), run("ID-RP", 4.0)];
         assert!(play_contrast(&runs).unwrap().contains("**yes**"));
         assert_eq!(play_contrast(&runs[..1]), None);

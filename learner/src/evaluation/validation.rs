@@ -5,14 +5,14 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use model::{InverseDynamics, Models, thresh_action};
 use protocol::dataset::{IdSet, SetKind};
 use protocol::wire::ActionLayout;
-use model::{InverseDynamics, Models, thresh_action};
 use tch::{Kind, Tensor};
 
 use crate::checkpoint;
 use crate::metrics::Metrics;
-use crate::run_dir::{self, col, Table, ValidationRow};
+use crate::run_dir::{self, Table, ValidationRow, col};
 
 /// Examples per forward pass.
 const BATCH: usize = 64;
@@ -95,9 +95,8 @@ pub fn evaluate(models: &Models, set: &IdSet) -> SetScores {
     tch::no_grad(|| {
         for start in (0..set.len()).step_by(BATCH) {
             let b = BATCH.min(set.len() - start);
-            let frames = Tensor::from_slice(&set.frames[start * frame_len..(start + b) * frame_len])
-                .view([b as i64, 3, h, w, 3])
-                .to_device(device); // [B,3,H,W,3]
+            let frames =
+                Tensor::from_slice(&set.frames[start * frame_len..(start + b) * frame_len]).view([b as i64, 3, h, w, 3]).to_device(device); // [B,3,H,W,3]
             let masked = Tensor::from_slice(&set.masked_actions[start * 2 * a_set..(start + b) * 2 * a_set])
                 .view([b as i64, 2, a_set as i64])
                 .constant_pad_nd([0, (a_model - a_set) as i64])
@@ -184,8 +183,13 @@ impl Validator {
             metrics.scalars(update, &scalars).context("writing validation scalars")?;
         }
         tracing::info!(
-            update, easy_loss = v.easy.loss, hard_loss = v.hard.loss, f_acc_hard = v.hard.accuracy.force,
-            tau_acc_hard = v.hard.accuracy.torque, seconds = started.elapsed().as_secs_f64(), "validation"
+            update,
+            easy_loss = v.easy.loss,
+            hard_loss = v.hard.loss,
+            f_acc_hard = v.hard.accuracy.force,
+            tau_acc_hard = v.hard.accuracy.torque,
+            seconds = started.elapsed().as_secs_f64(),
+            "validation"
         );
         Ok(v)
     }
@@ -240,8 +244,16 @@ pub fn validate(args: &ValidateArgs) -> Result<Vec<Validation>> {
         let v = validator.run(&trainer.models, counters.policy_version, None)?;
         println!(
             "{}: update {} easy loss {:.4} hard loss {:.4} | easy v_fwd {:.3} v_θ {:.3} | hard v_fwd {:.3} v_θ {:.3} f {:.3} τ {:.3}",
-            path.display(), v.update, v.easy.loss, v.hard.loss, v.easy.accuracy.v_fwd, v.easy.accuracy.v_theta,
-            v.hard.accuracy.v_fwd, v.hard.accuracy.v_theta, v.hard.accuracy.force, v.hard.accuracy.torque
+            path.display(),
+            v.update,
+            v.easy.loss,
+            v.hard.loss,
+            v.easy.accuracy.v_fwd,
+            v.easy.accuracy.v_theta,
+            v.hard.accuracy.v_fwd,
+            v.hard.accuracy.v_theta,
+            v.hard.accuracy.force,
+            v.hard.accuracy.torque
         );
         rows.push(v);
         progress.inc(1);

@@ -110,7 +110,11 @@ impl LaunchArgs {
             sets.push(format!("training.actors={total}"));
         } else if let Some(n) = self.actors.filter(|_| self.connect.is_empty()) {
             if n == 0 {
-                let why = if self.listen.is_none() { "only makes sense on a learner host (--listen)" } else { "on a learner host needs --total-actors" };
+                let why = if self.listen.is_none() {
+                    "only makes sense on a learner host (--listen)"
+                } else {
+                    "on a learner host needs --total-actors"
+                };
                 return Err(UsageError(format!("--actors 0 {why}")));
             }
             sets.push(format!("training.actors={n}"));
@@ -145,7 +149,9 @@ impl LaunchArgs {
             return Err(UsageError(format!(
                 "--first-actor {} with {local} actors needs ids up to {}, but the run has training.actors = {} \
                  (every host gives the same --total-actors and its own range of ids)",
-                self.first_actor, (self.first_actor + local).saturating_sub(1), config.training.actors
+                self.first_actor,
+                (self.first_actor + local).saturating_sub(1),
+                config.training.actors
             )));
         }
         if local == 0 && self.listen.is_none() {

@@ -32,7 +32,10 @@ impl Proc {
     }
 
     pub fn spawn(&mut self, exe: &Path) -> Result<()> {
-        let log = std::fs::OpenOptions::new().create(true).append(true).open(&self.log)
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log)
             .with_context(|| format!("opening {}", self.log.display()))?;
         let launcher = std::process::id() as libc::pid_t;
         let mut command = Command::new(exe);
@@ -92,7 +95,12 @@ impl Proc {
 
     /// How it fares, for the live page.
     pub fn status(&self) -> super::processes::ProcessStatus {
-        super::processes::ProcessStatus { name: self.name.clone(), alive: self.child.is_some(), restarts: self.restarts, given_up: self.given_up }
+        super::processes::ProcessStatus {
+            name: self.name.clone(),
+            alive: self.child.is_some(),
+            restarts: self.restarts,
+            given_up: self.given_up,
+        }
     }
 
     /// Start it again after a death; a process that died right after starting waits a second first.

@@ -12,9 +12,9 @@ pub mod table;
 use std::path::{Path, PathBuf};
 
 pub use protocol::run_dir::*;
-pub use rows::{col, LossRow, MetricsRow, ValidationRow, PAGE_CURVES};
-pub use start::{config_differences, holds_run, prepare, Difference, RunDirError, Start, MAY_CHANGE_ON_RESUME};
-pub use table::{keep_rows_through, Appender, Table};
+pub use rows::{LossRow, MetricsRow, PAGE_CURVES, ValidationRow, col};
+pub use start::{Difference, MAY_CHANGE_ON_RESUME, RunDirError, Start, config_differences, holds_run, prepare};
+pub use table::{Appender, Table, keep_rows_through};
 
 /// `<dir>/checkpoints`.
 pub fn checkpoints(dir: &Path) -> PathBuf {

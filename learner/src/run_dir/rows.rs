@@ -64,15 +64,36 @@ pub struct MetricsRow {
 
 /// Columns of metrics.csv before the refusal reasons, and after them.
 const METRICS_HEAD: &[&str] = &[
-    col::UPDATE, col::WALL_S, col::LOSS_ID, col::LOSS_LF, "loss_sm", "id_accuracy", col::PLAY_FREQUENCY, col::PLAY2_FREQUENCY,
-    col::MEAN_DISTANCE, "env_steps", col::UPDATES_PER_S, col::ENV_STEPS_PER_S, "policy_lag_mean", "policy_lag_max",
-    "slices_refused", "actors_alive", "idle_share",
+    col::UPDATE,
+    col::WALL_S,
+    col::LOSS_ID,
+    col::LOSS_LF,
+    "loss_sm",
+    "id_accuracy",
+    col::PLAY_FREQUENCY,
+    col::PLAY2_FREQUENCY,
+    col::MEAN_DISTANCE,
+    "env_steps",
+    col::UPDATES_PER_S,
+    col::ENV_STEPS_PER_S,
+    "policy_lag_mean",
+    "policy_lag_max",
+    "slices_refused",
+    "actors_alive",
+    "idle_share",
 ];
 const METRICS_TAIL: &[&str] = &["slices_dropped", "updates_skipped"];
 
 /// The columns of metrics.csv the live page draws against `update` (`learner watch`).
 pub const PAGE_CURVES: &[&str] = &[
-    col::LOSS_ID, col::LOSS_LF, "loss_sm", col::PLAY_FREQUENCY, col::PLAY2_FREQUENCY, col::UPDATES_PER_S, col::ENV_STEPS_PER_S, "policy_lag_mean",
+    col::LOSS_ID,
+    col::LOSS_LF,
+    "loss_sm",
+    col::PLAY_FREQUENCY,
+    col::PLAY2_FREQUENCY,
+    col::UPDATES_PER_S,
+    col::ENV_STEPS_PER_S,
+    "policy_lag_mean",
 ];
 
 impl MetricsRow {
@@ -126,15 +147,28 @@ pub struct ValidationRow {
 
 impl ValidationRow {
     pub const COLUMNS: &[&str] = &[
-        col::UPDATE, col::EASY_LOSS, col::HARD_LOSS, col::V_FWD_ACC_EASY, col::V_THETA_ACC_EASY, col::V_FWD_ACC_HARD,
-        col::V_THETA_ACC_HARD, col::F_ACC_HARD, col::TAU_ACC_HARD,
+        col::UPDATE,
+        col::EASY_LOSS,
+        col::HARD_LOSS,
+        col::V_FWD_ACC_EASY,
+        col::V_THETA_ACC_EASY,
+        col::V_FWD_ACC_HARD,
+        col::V_THETA_ACC_HARD,
+        col::F_ACC_HARD,
+        col::TAU_ACC_HARD,
     ];
 
     /// The figures after `update`, in the order of [`ValidationRow::COLUMNS`].
     fn figures(&self) -> [f64; 8] {
         [
-            self.easy_loss, self.hard_loss, self.v_fwd_acc_easy, self.v_theta_acc_easy, self.v_fwd_acc_hard,
-            self.v_theta_acc_hard, self.f_acc_hard, self.tau_acc_hard,
+            self.easy_loss,
+            self.hard_loss,
+            self.v_fwd_acc_easy,
+            self.v_theta_acc_easy,
+            self.v_fwd_acc_hard,
+            self.v_theta_acc_hard,
+            self.f_acc_hard,
+            self.tau_acc_hard,
         ]
     }
 
@@ -170,8 +204,12 @@ impl LossRow {
     /// that were never measured).
     pub fn cells(&self) -> [String; 6] {
         [
-            self.actor.to_string(), self.incarnation.to_string(), self.step.to_string(), self.policy_version.to_string(),
-            (self.loss as f32).to_string(), self.play.to_string(),
+            self.actor.to_string(),
+            self.incarnation.to_string(),
+            self.step.to_string(),
+            self.policy_version.to_string(),
+            (self.loss as f32).to_string(),
+            self.play.to_string(),
         ]
     }
 }
@@ -195,7 +233,10 @@ mod tests {
         // The names in committed run directories and in the README's description of them.
         assert_eq!(&MetricsRow::columns()[..3], ["update", "wall_s", "loss_id"]);
         assert!(MetricsRow::columns().contains(&"refused_out_of_range".to_string()));
-        assert_eq!(ValidationRow::COLUMNS.join(","), "update,easy_loss,hard_loss,v_fwd_acc_easy,v_theta_acc_easy,v_fwd_acc_hard,v_theta_acc_hard,f_acc_hard,tau_acc_hard");
+        assert_eq!(
+            ValidationRow::COLUMNS.join(","),
+            "update,easy_loss,hard_loss,v_fwd_acc_easy,v_theta_acc_easy,v_fwd_acc_hard,v_theta_acc_hard,f_acc_hard,tau_acc_hard"
+        );
         assert_eq!(LossRow::COLUMNS.join(","), "actor,incarnation,step,policy_version,loss,play");
         assert!(PAGE_CURVES.iter().all(|c| MetricsRow::columns().iter().any(|m| m == c)));
     }

@@ -138,13 +138,8 @@ pub fn prepare(dir: &Path, config: &Config, mode: Start) -> Result<Option<PathBu
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
                 Err(source) => return Err(RunDirError::Read { path, source }),
             };
-            let differences = config_differences(&old, config)
-                .map_err(|message| RunDirError::BadConfig { path: path.clone(), message })?;
-            if differences.is_empty() {
-                Ok(None)
-            } else {
-                Err(RunDirError::ConfigDiffers { dir: dir.to_path_buf(), path, differences })
-            }
+            let differences = config_differences(&old, config).map_err(|message| RunDirError::BadConfig { path: path.clone(), message })?;
+            if differences.is_empty() { Ok(None) } else { Err(RunDirError::ConfigDiffers { dir: dir.to_path_buf(), path, differences }) }
         }
         Start::Fresh => move_aside(dir, SystemTime::now()),
     }
@@ -238,7 +233,8 @@ fn move_aside(dir: &Path, now: SystemTime) -> Result<Option<PathBuf>, RunDirErro
     })?;
     let base = format!("{}.replaced-{}", name.to_string_lossy(), utc_stamp(now));
     // Two replacements within a second get their own names.
-    let to = (1..).map(|n| dir.with_file_name(if n == 1 { base.clone() } else { format!("{base}-{n}") }))
+    let to = (1..)
+        .map(|n| dir.with_file_name(if n == 1 { base.clone() } else { format!("{base}-{n}") }))
         .find(|p| !p.exists())
         .expect("an unused name");
     std::fs::rename(dir, &to).map_err(|source| RunDirError::MoveAside { from: dir.to_path_buf(), to: to.clone(), source })?;
@@ -291,7 +287,10 @@ mod tests {
     fn keys_that_do_not_change_what_is_trained_may_differ() {
         let old = smoke(&[]).to_toml_string();
         let new = smoke(&[
-            "training.max_updates=12345", "training.threads=2", "policy.threads=2", "evaluation.dataset_dir=\"elsewhere\"",
+            "training.max_updates=12345",
+            "training.threads=2",
+            "policy.threads=2",
+            "evaluation.dataset_dir=\"elsewhere\"",
             "evaluation.record_losses=true",
         ]);
         assert_eq!(config_differences(&old, &new).unwrap(), vec![]);

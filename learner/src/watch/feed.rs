@@ -9,12 +9,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use serde::Serialize;
-use model::maps::{cell_of, SelfPredMaps, FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, YAW};
 use model::Models;
-use protocol::transport::{PreviewSubscriber, Transport, WeightsSubscriber};
-use protocol::wire::{Preview, PreviewLayout, FORMAT_VERSION};
+use model::maps::{FORWARD, SLOT0_FORCE_X, SLOT0_FORCE_Z, SelfPredMaps, YAW, cell_of};
 use protocol::Config;
+use protocol::transport::{PreviewSubscriber, Transport, WeightsSubscriber};
+use protocol::wire::{FORMAT_VERSION, Preview, PreviewLayout};
+use serde::Serialize;
 use tch::Tensor;
 
 /// How often the thread looks for new previews when the page asks nothing (previews arrive at
@@ -51,7 +51,8 @@ impl Board {
                 if view.preview.header.incarnation != preview.header.incarnation {
                     view.incarnations += 1;
                 }
-                if view.preview.header.scene_id != preview.header.scene_id || view.preview.header.incarnation != preview.header.incarnation {
+                if view.preview.header.scene_id != preview.header.scene_id || view.preview.header.incarnation != preview.header.incarnation
+                {
                     view.trail.clear();
                 }
                 view.trail.push_back(position);
@@ -167,7 +168,8 @@ impl Maps<'_> {
         let Some((_, policy_version)) = self.loaded else { return Err("no weights from the learner yet".into()) };
         let previous = preview.previous().ok_or("the actor's state is a scene's first step (no o_{t−1} yet)")?;
         let p = &self.config.playroom;
-        let encode = |frame: &[u8]| self.models.encode(&Tensor::from_slice(frame).view([1, p.image_height as i64, p.image_width as i64, 3]));
+        let encode =
+            |frame: &[u8]| self.models.encode(&Tensor::from_slice(frame).view([1, p.image_height as i64, p.image_width as i64, 3]));
         let (prev, cur) = (encode(previous), encode(preview.frame()));
         let g = self.config.watch.map_grid;
         let a = &preview.action;
@@ -188,8 +190,8 @@ impl Maps<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::wire::PreviewHeader;
     use protocol::GroundTruth;
+    use protocol::wire::PreviewHeader;
 
     fn preview(id: u32, incarnation: u64, scene_id: u64, x: f32) -> Preview {
         let header = PreviewHeader { actor_id: id, incarnation, scene_id, ..PreviewHeader::default() };

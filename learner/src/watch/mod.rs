@@ -16,8 +16,8 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 use anyhow::{Context, Result};
-use protocol::config::{WatchConfig, WATCH_TOKEN_ENV};
 use protocol::ConfigArgs;
+use protocol::config::{WATCH_TOKEN_ENV, WatchConfig};
 
 /// Options of `learner watch`.
 #[derive(Debug, Clone, clap::Args)]
@@ -96,12 +96,16 @@ async fn termination() {
 async fn serve(watch: &WatchConfig, run_dir: &std::path::Path, app: Arc<server::App>) -> Result<()> {
     let address = (watch.address.as_str(), watch.port);
     let listener = tokio::net::TcpListener::bind(address).await.with_context(|| {
-        format!("listening on {}:{} (watch.address, watch.port; another run's page? watch.port = 0 takes any free port)", watch.address, watch.port)
+        format!(
+            "listening on {}:{} (watch.address, watch.port; another run's page? watch.port = 0 takes any free port)",
+            watch.address, watch.port
+        )
     })?;
     let port = listener.local_addr()?.port();
     let _ = app.hosts.set(server::own_hosts(&watch.address, port));
     let url = watch.url(port);
-    protocol::atomic::replace(&run_dir.join(crate::run_dir::WATCH_URL), format!("{url}\n").as_bytes()).with_context(|| format!("writing {}", crate::run_dir::WATCH_URL))?;
+    protocol::atomic::replace(&run_dir.join(crate::run_dir::WATCH_URL), format!("{url}\n").as_bytes())
+        .with_context(|| format!("writing {}", crate::run_dir::WATCH_URL))?;
     tracing::info!(%url, token = app.token.is_some(), "the live page is up");
     // axum's graceful shutdown waits for every open connection, and one that never finishes a
     // request (a browser's speculative preconnect, a slow client) would hold the page until the

@@ -7,16 +7,16 @@ use std::path::PathBuf;
 use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 
+use axum::Router;
 use axum::extract::{Query, Request, State};
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{Html, IntoResponse, Json, Response};
 use axum::routing::get;
-use axum::Router;
 use base64::Engine as _;
-use serde::{Deserialize, Serialize};
-use serde_json::{json, Value};
 use protocol::{Config, SHAPE_NAMES};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
 
 use super::curves::Curves;
 use super::feed::{Board, MapRequest};
@@ -96,7 +96,10 @@ fn finite(v: f32) -> Option<f32> {
 
 async fn state(State(app): State<Arc<App>>) -> Json<Value> {
     let c = &app.config;
-    let status: Value = std::fs::read(app.run_dir.join(crate::run_dir::STATUS_JSON)).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or(Value::Null);
+    let status: Value = std::fs::read(app.run_dir.join(crate::run_dir::STATUS_JSON))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or(Value::Null);
     let board = app.board.lock().expect("board lock");
     let b64 = base64::engine::general_purpose::STANDARD;
     let actors: Vec<Value> = board
@@ -106,10 +109,12 @@ async fn state(State(app): State<Arc<App>>) -> Json<Value> {
             let (h, t) = (&v.preview.header, &v.preview.truth);
             let objects: Vec<Value> = t.objects[..(t.n_objects as usize).min(t.objects.len())]
                 .iter()
-                .map(|o| json!({
-                    "shape": SHAPE_NAMES.get(o.shape_id as usize).copied().unwrap_or("?"),
-                    "x": o.position[0], "z": o.position[2], "in_view": o.in_view == 1, "actionable": o.actionable == 1,
-                }))
+                .map(|o| {
+                    json!({
+                        "shape": SHAPE_NAMES.get(o.shape_id as usize).copied().unwrap_or("?"),
+                        "x": o.position[0], "z": o.position[2], "in_view": o.in_view == 1, "actionable": o.actionable == 1,
+                    })
+                })
                 .collect();
             json!({
                 "id": id, "step": h.step, "scene": h.scene_id, "policy_version": h.policy_version,
@@ -162,7 +167,8 @@ async fn curves(State(app): State<Arc<App>>) -> Response {
     let mut curves = app.curves.lock().expect("curves lock");
     match curves.refresh() {
         Ok(()) => Json(curves.reply()).into_response(),
-        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, Json(CurvesError { error: format!("reading {}: {e}", crate::run_dir::METRICS_CSV) })).into_response(),
+        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, Json(CurvesError { error: format!("reading {}: {e}", crate::run_dir::METRICS_CSV) }))
+            .into_response(),
     }
 }
 

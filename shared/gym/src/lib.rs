@@ -210,7 +210,10 @@ impl Rooms {
         if actions.len() != n * dim * 4 || mask.len() != n {
             return Err(PyValueError::new_err(format!("actions must be {n} x {dim} float32 and the mask {n} booleans")));
         }
-        let rows: Vec<Vec<f32>> = actions.chunks_exact(dim * 4).map(|r| r.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()).collect();
+        let rows: Vec<Vec<f32>> = actions
+            .chunks_exact(dim * 4)
+            .map(|r| r.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
+            .collect();
         for (i, row) in rows.iter().enumerate().filter(|(i, _)| mask[*i]) {
             check_action(row, dim).map_err(|e| PyValueError::new_err(format!("room {i}: {e}")))?;
             if self.over[i] {

@@ -5,7 +5,7 @@
 //! caller's thread steps share 0 and one long-lived worker per other share steps its own, woken by
 //! a channel message per step.
 
-use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 

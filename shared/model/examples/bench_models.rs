@@ -124,10 +124,8 @@ fn pytorch_ms(config: &Config, updates: usize, run: PyTorchRun) -> anyhow::Resul
         .context("running scripts/bench_pytorch.py with .venv/bin/python")?;
     let stdout = String::from_utf8_lossy(&out.stdout);
     anyhow::ensure!(out.status.success(), "bench_pytorch.py failed: {}{}", stdout, String::from_utf8_lossy(&out.stderr));
-    let ms = stdout
-        .split_whitespace()
-        .find_map(|w| w.strip_prefix("ms_per_update="))
-        .context("no ms_per_update in bench_pytorch.py output")?;
+    let ms =
+        stdout.split_whitespace().find_map(|w| w.strip_prefix("ms_per_update=")).context("no ms_per_update in bench_pytorch.py output")?;
     Ok(ms.parse()?)
 }
 

@@ -25,12 +25,12 @@ use clap::Parser;
 
 #[path = "common/measure.rs"]
 mod measure;
-use measure::{measure, percentiles, sample_slice, Figures};
-use serde_json::{json, Map, Value};
+use measure::{Figures, measure, percentiles, sample_slice};
 use model::Models;
-use protocol::wire::{HistorySlice, SliceHeader, SliceLayout, FORMAT_VERSION};
-use protocol::transport::Transport;
 use protocol::Config;
+use protocol::transport::Transport;
+use protocol::wire::{FORMAT_VERSION, HistorySlice, SliceHeader, SliceLayout};
+use serde_json::{Map, Value, json};
 
 #[derive(Parser)]
 struct Args {
@@ -179,11 +179,12 @@ fn iceoryx_weights(config: &Config, blob: &[u8], n: usize) -> anyhow::Result<Fig
         let subscriber = actor.weights_subscriber().expect("subscriber");
         move |i| loop {
             if let Some(sample) = subscriber.receive().expect("receive")
-                && sample.user_header().policy_version == i {
-                    std::hint::black_box(sample.payload()[blob.len() - 1]);
-                    let _ = &actor;
-                    break;
-                }
+                && sample.user_header().policy_version == i
+            {
+                std::hint::black_box(sample.payload()[blob.len() - 1]);
+                let _ = &actor;
+                break;
+            }
             std::hint::spin_loop();
         }
     };
@@ -248,13 +249,7 @@ fn broadcast_to_actors(config: &Config, k: usize, rounds: u64) -> anyhow::Result
 
 /// One printed row; keys `<way>_p50_us_<message>` etc., e.g. `ipc_p50_us_slice_paper`.
 fn row(out: &mut Map<String, Value>, label: &str, way: &str, message: &str, f: Figures, bytes: usize) {
-    println!(
-        "{label:<44} {:>9.1} {:>9.1} {:>10.0} {:>9.2}",
-        f.p50_us,
-        f.p99_us,
-        f.per_s,
-        f.per_s * bytes as f64 / 1e9
-    );
+    println!("{label:<44} {:>9.1} {:>9.1} {:>10.0} {:>9.2}", f.p50_us, f.p99_us, f.per_s, f.per_s * bytes as f64 / 1e9);
     out.insert(format!("{way}_p50_us_{message}"), json!(f.p50_us));
     out.insert(format!("{way}_p99_us_{message}"), json!(f.p99_us));
     out.insert(format!("{way}_per_s_{message}"), json!(f.per_s));

@@ -2,9 +2,9 @@
 //! Trains on the first N−800 windows of <dataset_dir>/id_easy and reports v_fwd / v_θ accuracy on
 //! the last 800 every 100 updates. Usage:
 //! cargo run --release -p playroom-model --example ego_motion_check -- configs/cpu.toml [--set k=v]...
-use protocol::dataset::IdSet;
-use model::{thresh_action, Batch, Trainer};
+use model::{Batch, Trainer, thresh_action};
 use protocol::Config;
+use protocol::dataset::IdSet;
 use tch::{Kind, Tensor};
 
 fn main() -> anyhow::Result<()> {

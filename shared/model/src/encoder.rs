@@ -36,11 +36,7 @@ fn kaiming(dims: &[i64]) -> nn::Init {
 
 /// A fully connected layer with Xavier weights and zero biases.
 pub(crate) fn linear(p: nn::Path, inputs: i64, outputs: i64) -> nn::Linear {
-    let config = nn::LinearConfig {
-        ws_init: xavier(&[outputs, inputs]),
-        bs_init: Some(nn::Init::Const(0.0)),
-        bias: true,
-    };
+    let config = nn::LinearConfig { ws_init: xavier(&[outputs, inputs]), bs_init: Some(nn::Init::Const(0.0)), bias: true };
     nn::linear(p, inputs, outputs, config)
 }
 

@@ -19,10 +19,10 @@ mod world_model;
 pub use encoder::{Encoder, EncoderOptions};
 pub use models::{Architecture, Encoding, Models};
 pub use optim::Adam;
-pub use policy::{sample_boltzmann, score_candidates, Decision, Policy, Scored};
+pub use policy::{Decision, Policy, Scored, sample_boltzmann, score_candidates};
 pub use self_model::SelfModel;
 pub use targets::{thresh_action, thresh_loss};
-pub use trainer::{all_finite, Batch, BatchLosses, SkippedUpdate, TrainLosses, Trainer};
+pub use trainer::{Batch, BatchLosses, SkippedUpdate, TrainLosses, Trainer, all_finite};
 pub use world_model::{InverseDynamics, LatentFuture, WorldModel};
 
 /// Set libtorch's intra-op thread count for this process (actors: `policy.threads`, the learner:

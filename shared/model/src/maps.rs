@@ -8,7 +8,7 @@ use protocol::wire::ActionLayout;
 use serde::Serialize;
 use tch::{Kind, Tensor};
 
-use super::{score_candidates, Encoding, Models};
+use super::{Encoding, Models, score_candidates};
 
 /// Entries of the action vector the maps' axes move (`protocol::wire::ActionLayout`).
 pub const FORWARD: usize = ActionLayout::FORWARD;

@@ -3,13 +3,13 @@
 use std::collections::HashMap;
 
 use serde::{Deserialize, Serialize};
-use tch::{nn, Device, Kind, Tensor};
+use tch::{Device, Kind, Tensor, nn};
 
 use super::encoder::{Encoder, EncoderOptions};
 use super::self_model::SelfModel;
 use super::world_model::{InverseDynamics, LatentFuture, WorldModel};
-use protocol::config::{Config, Fusion, LossScale, Variant};
 use crate::weights::{self, WeightsError, WeightsFile};
+use protocol::config::{Config, Fusion, LossScale, Variant};
 
 /// Every number that fixes a tensor's shape; written into weight headers and compared on load.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

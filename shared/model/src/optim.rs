@@ -43,10 +43,8 @@ impl Adam {
         let groups = groups
             .into_iter()
             .map(|(group, params)| {
-                let slots = params
-                    .into_iter()
-                    .map(|(name, param)| Slot { name, m: param.zeros_like(), v: param.zeros_like(), param })
-                    .collect();
+                let slots =
+                    params.into_iter().map(|(name, param)| Slot { name, m: param.zeros_like(), v: param.zeros_like(), param }).collect();
                 (group, slots)
             })
             .collect();
@@ -96,7 +94,8 @@ impl Adam {
                     let _ = slot.v.lerp_(&g.square(), 1.0 - b2); // v ← β2·v + (1−β2)·g²
                     // p ← p − lr/bc1 · m / (√v/√bc2 + ε), reusing one buffer.
                     let mut update = slot.v.sqrt();
-                    let _ = update.g_mul_scalar_(inv_sqrt_bc2).g_add_scalar_(self.eps).reciprocal_().g_mul_(&slot.m).g_mul_scalar_(-step_size);
+                    let _ =
+                        update.g_mul_scalar_(inv_sqrt_bc2).g_add_scalar_(self.eps).reciprocal_().g_mul_(&slot.m).g_mul_scalar_(-step_size);
                     let _ = slot.param.g_add_(&update);
                 }
             }
@@ -116,10 +115,7 @@ impl Adam {
 
     /// Restore moments and step count from a trainer-state file (its names must match ours).
     pub fn load_state(&mut self, file: &WeightsFile) -> Result<(), WeightsError> {
-        let step: i64 = file
-            .meta("adam_step")?
-            .parse()
-            .map_err(|e| WeightsError::Format(format!("adam_step is not an integer: {e}")))?;
+        let step: i64 = file.meta("adam_step")?.parse().map_err(|e| WeightsError::Format(format!("adam_step is not an integer: {e}")))?;
         let targets: Vec<(String, Tensor)> = self
             .groups
             .iter()

@@ -103,9 +103,7 @@ pub struct Decision {
 impl Decision {
     /// From the K candidates' σ, β, and the index sampled.
     pub fn new(sigma: &[f32], beta: f64, chosen: usize) -> Decision {
-        let (lo, hi) = sigma.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &s| {
-            (lo.min(f64::from(s)), hi.max(f64::from(s)))
-        });
+        let (lo, hi) = sigma.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &s| (lo.min(f64::from(s)), hi.max(f64::from(s))));
         let mean = sigma.iter().map(|&s| f64::from(s)).sum::<f64>() / sigma.len() as f64;
         // H(π) = log Z − E_π[βσ − m] with the logits shifted by their max m, so exp never overflows.
         let shifted: Vec<f64> = sigma.iter().map(|&s| beta * (f64::from(s) - hi)).collect();

@@ -4,7 +4,7 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
-use super::encoder::{linear, Encoder};
+use super::encoder::{Encoder, linear};
 use super::targets::{mean_cross_entropy, thresh_loss};
 
 #[derive(Debug)]

@@ -8,8 +8,8 @@ use super::optim::{self, Adam};
 use super::self_model::SelfModel;
 use super::targets::thresh_action;
 use super::world_model::{InverseDynamics, LatentFuture};
-use protocol::config::{Config, LossScale};
 use crate::weights::{self, WeightsError, WeightsFile};
+use protocol::config::{Config, LossScale};
 
 /// A batch of history slices at anchors t, on any device.
 #[derive(Debug)]
@@ -188,8 +188,7 @@ impl Trainer {
         if let Some((name, _)) = file.tensors.iter().find(|(_, t)| !all_finite(t)) {
             return Err(WeightsError::Format(format!("tensor `{name}` holds non-finite values")));
         }
-        let (params, moments): (Vec<_>, Vec<_>) =
-            file.tensors.into_iter().partition(|(name, _)| !name.starts_with(optim::PREFIX));
+        let (params, moments): (Vec<_>, Vec<_>) = file.tensors.into_iter().partition(|(name, _)| !name.starts_with(optim::PREFIX));
         let params = WeightsFile { metadata: file.metadata.clone(), tensors: params.into_iter().collect() };
         let moments = WeightsFile { metadata: file.metadata, tensors: moments.into_iter().collect() };
         // Shape checks of the weights first (a dry run into copies), then the moments, then commit.

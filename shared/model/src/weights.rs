@@ -112,11 +112,7 @@ pub fn from_bytes(bytes: &[u8]) -> Result<WeightsFile, WeightsError> {
 /// before changing anything, so a refused file leaves every target as it was: an actor keeps acting
 /// with the weights it has, and one NaN would otherwise reach every later action and update.
 pub fn copy_into(targets: &[(String, Tensor)], file: &WeightsFile, prefix: &str) -> Result<(), WeightsError> {
-    let source: BTreeMap<&str, &Tensor> = file
-        .tensors
-        .iter()
-        .filter_map(|(name, t)| name.strip_prefix(prefix).map(|n| (n, t)))
-        .collect();
+    let source: BTreeMap<&str, &Tensor> = file.tensors.iter().filter_map(|(name, t)| name.strip_prefix(prefix).map(|n| (n, t))).collect();
     for (name, target) in targets {
         let found = source.get(name.as_str()).ok_or_else(|| WeightsError::MissingTensor(format!("{prefix}{name}")))?;
         if found.size() != target.size() {

@@ -1,10 +1,10 @@
 //! The world model ω: the ID model (encoder + inverse-dynamics MLP), and for LF-SP the
 //! latent-future MLP on the ID encoder's top conv layer.
 
-use tch::nn::{self, Module};
 use tch::Tensor;
+use tch::nn::{self, Module};
 
-use super::encoder::{linear, Encoder};
+use super::encoder::{Encoder, linear};
 use super::targets::{mean_cross_entropy, mean_squared_error, thresh_action};
 
 /// Classes per action dimension: below −0.1, in between, above 0.1.

@@ -6,11 +6,8 @@
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
-const FONT_FILES: [&str; 3] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-];
+const FONT_FILES: [&str; 3] =
+    ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/dejavu/DejaVuSans.ttf", "/usr/share/fonts/TTF/DejaVuSans.ttf"];
 
 /// The font file's bytes, or why there are none (naming every place looked at and the way out).
 pub fn bytes() -> Result<&'static [u8], String> {

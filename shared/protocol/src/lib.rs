@@ -9,17 +9,17 @@ pub mod dataset;
 pub mod font;
 pub mod ground_truth;
 pub mod logging;
-pub mod transport;
-pub mod wire;
 pub mod progress;
 pub mod run_dir;
 pub mod sched;
 pub mod termination;
 #[doc(hidden)]
 pub mod testing;
+pub mod transport;
+pub mod wire;
 
 pub use config::{Config, ConfigArgs, ConfigError, Variant};
-pub use ground_truth::{GroundTruth, ObjectTruth, MAX_OBJECTS, SHAPE_NAMES};
+pub use ground_truth::{GroundTruth, MAX_OBJECTS, ObjectTruth, SHAPE_NAMES};
 
 /// A command refused because of how it was called, beyond its config's values — e.g. a run
 /// directory that already holds a run. Like a bad flag, it is the caller's to fix: exit code 2.

@@ -39,7 +39,8 @@ impl Progress {
             bar.set_prefix(what.clone());
             bar
         });
-        let inner = Inner { what, unit, total, done: AtomicU64::new(0), started: Instant::now(), bar, last_line: Mutex::new(Instant::now()) };
+        let inner =
+            Inner { what, unit, total, done: AtomicU64::new(0), started: Instant::now(), bar, last_line: Mutex::new(Instant::now()) };
         Progress { inner: Arc::new(inner) }
     }
 
@@ -54,10 +55,12 @@ impl Progress {
     pub fn set(&self, done: u64) {
         let before = self.inner.done.swap(done, Ordering::Relaxed);
         self.show(done);
-        if before == 0 && done > 0
-            && let Some(bar) = &self.inner.bar {
-                bar.reset_eta();
-            }
+        if before == 0
+            && done > 0
+            && let Some(bar) = &self.inner.bar
+        {
+            bar.reset_eta();
+        }
     }
 
     /// A short note shown on the bar (and in the log lines), e.g. the rate or the current item.

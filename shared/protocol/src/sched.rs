@@ -58,8 +58,14 @@ pub fn set_slice_ms(ms: u32) -> io::Result<()> {
 
 fn get_attr() -> io::Result<SchedAttr> {
     let mut attr = SchedAttr {
-        size: 0, sched_policy: 0, sched_flags: 0, sched_nice: 0, sched_priority: 0,
-        sched_runtime: 0, sched_deadline: 0, sched_period: 0,
+        size: 0,
+        sched_policy: 0,
+        sched_flags: 0,
+        sched_nice: 0,
+        sched_priority: 0,
+        sched_runtime: 0,
+        sched_deadline: 0,
+        sched_period: 0,
     };
     let size = std::mem::size_of::<SchedAttr>() as u32;
     // SAFETY: the out-pointer is valid for `size` bytes.

@@ -78,7 +78,10 @@ pub fn extract(models: &Models, layers: &[Layer], frames: &Tensor, batch: i64) -
             }
         }
     });
-    chunks.into_iter().map(|c| if c.is_empty() { Tensor::zeros([0, 0], (Kind::Float, models.device())) } else { Tensor::cat(&c, 0) }).collect()
+    chunks
+        .into_iter()
+        .map(|c| if c.is_empty() { Tensor::zeros([0, 0], (Kind::Float, models.device())) } else { Tensor::cat(&c, 0) })
+        .collect()
 }
 
 #[cfg(test)]

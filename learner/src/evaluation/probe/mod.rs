@@ -16,10 +16,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use model::Trainer;
+use protocol::dataset::{SPLITS, TransferSet};
 use rand::SeedableRng;
 use serde::Serialize;
-use protocol::dataset::{TransferSet, SPLITS};
-use model::Trainer;
 
 use crate::checkpoint;
 use elastic_net::Solver;
@@ -93,7 +93,10 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
                 (path.clone(), c, s)
             }
             None => checkpoint::newest(&crate::run_dir::checkpoints(&args.run.run_dir)).with_context(|| {
-                format!("no valid checkpoint in {} (use --checkpoint or --untrained)", crate::run_dir::checkpoints(&args.run.run_dir).display())
+                format!(
+                    "no valid checkpoint in {} (use --checkpoint or --untrained)",
+                    crate::run_dir::checkpoints(&args.run.run_dir).display()
+                )
             })?,
         };
         trainer.load_state(&state).with_context(|| format!("loading {}", path.display()))?;
@@ -119,7 +122,11 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
             anyhow::ensure!(
                 [manifest.image_height as i64, manifest.image_width as i64] == size,
                 "{} holds {}×{} frames, the model takes {}×{}",
-                dir.display(), manifest.image_height, manifest.image_width, size[0], size[1]
+                dir.display(),
+                manifest.image_height,
+                manifest.image_width,
+                size[0],
+                size[1]
             );
             let train_cap = (k == 0 && args.train_examples > 0).then_some(args.train_examples);
             let cap = [args.max_examples, train_cap].into_iter().flatten().min();
@@ -127,7 +134,8 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
             splits.push(Split::new(task, &split, size, rows.as_deref(), device)?);
         }
         let splits: [Split; 3] = splits.try_into().map_err(|_| anyhow::anyhow!("three splits"))?;
-        let result = selection::evaluate(task, models, &layers, &splits, &e.probe_alphas, e.probe_l1_ratio, Solver::default(), args.screen_keep);
+        let result =
+            selection::evaluate(task, models, &layers, &splits, &e.probe_alphas, e.probe_l1_ratio, Solver::default(), args.screen_keep);
         tracing::info!(task = task.name(), layer = %result.layer, alpha = result.alpha, val = result.val, test = result.test, seconds = result.seconds, "task probed");
         tasks.push(result);
         progress.inc(1);
@@ -152,7 +160,8 @@ pub fn probe(args: &ProbeArgs) -> Result<ProbeReport> {
     };
     let path = args.run.run_dir.join(crate::run_dir::PROBE_JSON);
     std::fs::create_dir_all(&args.run.run_dir).with_context(|| format!("creating {}", args.run.run_dir.display()))?;
-    protocol::atomic::write(&path, (serde_json::to_string_pretty(&report)? + "\n").as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+    protocol::atomic::write(&path, (serde_json::to_string_pretty(&report)? + "\n").as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", table(&report));
     println!("wrote {}", path.display());
     Ok(report)
@@ -173,7 +182,11 @@ pub fn table(r: &ProbeReport) -> String {
         r.variant,
         r.profile,
         r.checkpoint.as_ref().map_or("untrained".to_string(), |p| format!("checkpoint {}", p.display())),
-        "task", "layer", "alpha", "val", "test"
+        "task",
+        "layer",
+        "alpha",
+        "val",
+        "test"
     );
     for t in &r.tasks {
         s += &format!("{:<26} {:>10} {:>9.0e} {:>9.2} {:>9.2}\n", t.figure, t.layer, t.alpha, t.val, t.test);

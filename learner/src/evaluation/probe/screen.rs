@@ -21,7 +21,7 @@ pub struct Screened {
 pub fn ridge(task: Task, design: &Design, train: &Targets, val_x: &Tensor, val: &Targets, alphas: &[f64]) -> Screened {
     let y = match train {
         Targets::Classes { labels, classes } => labels.one_hot(*classes).to_kind(Kind::Float), // [N,K]
-        Targets::Points(points) => points.shallow_clone(),                                      // [N,2]
+        Targets::Points(points) => points.shallow_clone(),                                     // [N,2]
     };
     let probes = design.ridge(&y, alphas);
     let mut best: Option<Screened> = None;

@@ -4,9 +4,9 @@
 
 use std::time::Instant;
 
-use serde::Serialize;
-use protocol::dataset::TransferSplit;
 use model::Models;
+use protocol::dataset::TransferSplit;
+use serde::Serialize;
 use tch::Tensor;
 
 use super::elastic_net::{Design, LinearProbe, Penalty, Solver};
@@ -61,7 +61,9 @@ impl Split {
     pub fn new(task: Task, split: &TransferSplit, size: [i64; 2], rows: Option<&[usize]>, device: tch::Device) -> anyhow::Result<Split> {
         let frame = (size[0] * size[1] * 3) as usize;
         let frames = match rows {
-            Some(rows) => Tensor::from_slice(&rows.iter().flat_map(|&i| &split.frames[i * frame..(i + 1) * frame]).copied().collect::<Vec<u8>>()),
+            Some(rows) => {
+                Tensor::from_slice(&rows.iter().flat_map(|&i| &split.frames[i * frame..(i + 1) * frame]).copied().collect::<Vec<u8>>())
+            }
             None => Tensor::from_slice(&split.frames),
         }
         .view([-1, size[0], size[1], 3]);

@@ -161,7 +161,19 @@ mod tests {
         assert_eq!(held.updates, 3384);
         assert!((held.fade.unwrap() - 1.0).abs() < 1e-9, "flat after attention: {:?}", held.fade);
         // The same with a dip to 10% over updates 6,000-8,000: the window ending at 8,000 is it.
-        let dipped = against_twin(&run(|u| if u > 3000 && !(6000..8000).contains(&u) { 0.8 } else if u > 3000 { 0.1 } else { 0.07 }), share).unwrap();
+        let dipped = against_twin(
+            &run(|u| {
+                if u > 3000 && !(6000..8000).contains(&u) {
+                    0.8
+                } else if u > 3000 {
+                    0.1
+                } else {
+                    0.07
+                }
+            }),
+            share,
+        )
+        .unwrap();
         assert!(dipped.fade.unwrap() < 0.5, "{:?}", dipped.fade);
     }
 

@@ -33,7 +33,12 @@ pub fn section(runs: &[RunFigures]) -> String {
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {} |",
-            r.name, r.variant, r.seed, show(play_before(r, u)), show(accuracy_before(r, u, false)), show(accuracy_before(r, u, true))
+            r.name,
+            r.variant,
+            r.seed,
+            show(play_before(r, u)),
+            show(accuracy_before(r, u, false)),
+            show(accuracy_before(r, u, true))
         );
     }
     s

@@ -1,11 +1,11 @@
 //! Measurement helpers shared by the transport benchmarks (bench_transport here, bench_bridge in
 //! deploy/bridge): a sample slice, and latency / throughput of one sender and one receiver thread.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Barrier;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use protocol::wire::{HistorySlice, SliceLayout, SLICE_FRAMES};
+use protocol::wire::{HistorySlice, SLICE_FRAMES, SliceLayout};
 use protocol::{Config, GroundTruth};
 
 /// A slice with random content for `config`'s layout.

@@ -4,9 +4,9 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke};
-use protocol::config::{Fusion, LossScale, Variant};
 use crate::encoder::EncoderOptions;
-use crate::{thresh_action, thresh_loss, InverseDynamics, LatentFuture, Models, SelfModel};
+use crate::{InverseDynamics, LatentFuture, Models, SelfModel, thresh_action, thresh_loss};
+use protocol::config::{Fusion, LossScale, Variant};
 
 fn i64s(t: &Tensor) -> Vec<i64> {
     Vec::<i64>::try_from(t.flatten(0, -1)).unwrap()

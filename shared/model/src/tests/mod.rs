@@ -41,12 +41,7 @@ pub(super) fn random_batch(config: &Config, b: i64) -> Batch {
 
 /// A deep copy of every named variable of a store group whose name starts with `prefix`.
 pub(super) fn snapshot(models: &super::Models, prefix: &str) -> Vec<(String, Tensor)> {
-    models
-        .named_variables()
-        .into_iter()
-        .filter(|(n, _)| n.starts_with(prefix))
-        .map(|(n, t)| (n, t.detach().copy()))
-        .collect()
+    models.named_variables().into_iter().filter(|(n, _)| n.starts_with(prefix)).map(|(n, t)| (n, t.detach().copy())).collect()
 }
 
 pub(super) fn max_abs_diff(a: &Tensor, b: &Tensor) -> f64 {

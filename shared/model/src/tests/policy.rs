@@ -3,8 +3,8 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{random_batch, smoke};
+use crate::{Decision, Models, Policy, SelfModel, sample_boltzmann, score_candidates};
 use protocol::config::Variant;
-use crate::{sample_boltzmann, score_candidates, Decision, Models, Policy, SelfModel};
 
 #[test]
 fn batched_candidate_scores_equal_separate_calls() {
@@ -68,8 +68,9 @@ fn choices_follow_the_boltzmann_distribution_of_the_scores() {
     controlled_self_model(&models, 1.5);
     let a0 = [-1.0f32, 0.0, 0.3, 0.6, 1.0];
     let a = config.action_dim();
-    let candidates = Tensor::from_slice(&a0.iter().flat_map(|&x| std::iter::once(x).chain(std::iter::repeat_n(0.7, a - 1))).collect::<Vec<_>>())
-        .view([a0.len() as i64, a as i64]);
+    let candidates =
+        Tensor::from_slice(&a0.iter().flat_map(|&x| std::iter::once(x).chain(std::iter::repeat_n(0.7, a - 1))).collect::<Vec<_>>())
+            .view([a0.len() as i64, a as i64]);
     let t = config.policy.horizon as f64;
     let sigma: Vec<f64> = a0.iter().map(|&x| t / (1.0 + (-1.5 * (x.max(0.0) as f64)).exp())).collect();
     let frame = random_batch(&config, 1).frames.select(1, 0);

@@ -3,8 +3,8 @@
 use tch::{Device, Tensor};
 
 use super::{random_batch, smoke, snapshot};
-use protocol::config::Variant;
 use crate::{Models, Trainer};
+use protocol::config::Variant;
 
 fn grads_vanish(group: &[(String, Tensor)]) -> Result<(), String> {
     for (name, t) in group {

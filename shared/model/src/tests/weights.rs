@@ -3,9 +3,9 @@
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, random_batch, smoke, snapshot};
-use protocol::config::{Fusion, Variant};
-use crate::{Models, Trainer};
 use crate::weights::{self, WeightsError};
+use crate::{Models, Trainer};
+use protocol::config::{Fusion, Variant};
 
 #[test]
 fn weights_round_trip_gives_identical_outputs() {
@@ -35,8 +35,7 @@ fn weights_round_trip_gives_identical_outputs() {
     assert_eq!(file.meta("variant").unwrap(), "LF-SP");
     assert_eq!(file.meta("profile").unwrap(), "smoke");
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
-    let mut offsets: Vec<(String, usize)> =
-        header.tensors().into_iter().map(|(n, info)| (n, info.data_offsets.0)).collect();
+    let mut offsets: Vec<(String, usize)> = header.tensors().into_iter().map(|(n, info)| (n, info.data_offsets.0)).collect();
     offsets.sort_by_key(|(_, o)| *o);
     assert!(offsets.windows(2).all(|w| w[0].0 < w[1].0), "data laid out in name order");
 }
@@ -123,10 +122,16 @@ fn refused_weights_leave_the_model_bit_for_bit_unchanged() {
         ("one NaN", poisoned(f64::NAN), |e, last| matches!(e, WeightsError::NonFinite { name } if name == last)),
         ("one −∞", poisoned(f64::NEG_INFINITY), |e, last| matches!(e, WeightsError::NonFinite { name } if name == last)),
         ("one finite 3e38", poisoned(3e38), |e, last| matches!(e, WeightsError::OutOfRange { name, .. } if name == last)),
-        ("one −1001", poisoned(-1001.0), |e, last| matches!(e, WeightsError::OutOfRange { name, bound } if name == last && *bound == 1000.0)),
-        ("wrong shape", with_last(Tensor::zeros([2, 3], (Kind::Float, Device::Cpu))), |e, last| {
-            matches!(e, WeightsError::Shape { name, found, .. } if name == last && found == &[2, 3])
-        }),
+        (
+            "one −1001",
+            poisoned(-1001.0),
+            |e, last| matches!(e, WeightsError::OutOfRange { name, bound } if name == last && *bound == 1000.0),
+        ),
+        (
+            "wrong shape",
+            with_last(Tensor::zeros([2, 3], (Kind::Float, Device::Cpu))),
+            |e, last| matches!(e, WeightsError::Shape { name, found, .. } if name == last && found == &[2, 3]),
+        ),
     ];
     for (what, bytes, expected) in refusals {
         let err = target.load_weights(&bytes).expect_err(what);

@@ -17,7 +17,7 @@ pub use choices::*;
 pub use overrides::apply_override;
 pub use sections::*;
 pub use validate::validate;
-pub use watch::{WatchConfig, WATCH_TOKEN_ENV};
+pub use watch::{WATCH_TOKEN_ENV, WatchConfig};
 
 use serde::{Deserialize, Serialize};
 
@@ -72,17 +72,13 @@ impl ConfigError {
 impl Config {
     /// Parse a profile from TOML text, apply `section.key=value` overrides in order, validate.
     pub fn from_toml_str(text: &str, origin: &str, sets: &[String]) -> Result<Self, ConfigError> {
-        let mut table: toml::Table = toml::from_str(text)
-            .map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
+        let mut table: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
         for assignment in sets {
             apply_override(&mut table, assignment)?;
         }
         let config: Config = Config::deserialize(toml::Value::Table(table)).map_err(|e| {
-            let origin = if sets.is_empty() {
-                origin.to_string()
-            } else {
-                format!("{origin} (after --set {})", sets.join(", --set "))
-            };
+            let origin = if sets.is_empty() { origin.to_string() } else { format!("{origin} (after --set {})", sets.join(", --set ")) };
             ConfigError::Parse { origin, message: e.to_string().trim_end().to_string() }
         })?;
         validate(&config)?;
@@ -91,8 +87,7 @@ impl Config {
 
     /// Load a profile file, apply overrides, validate.
     pub fn load(path: &Path, sets: &[String]) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
         Self::from_toml_str(&text, &path.display().to_string(), sets)
     }
 

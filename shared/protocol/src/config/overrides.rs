@@ -7,10 +7,7 @@ use super::ConfigError;
 /// (`2.0`, `true`, `[0.28, 0.44]`, `"cuda"`); a bare word that is not valid TOML is taken as a string,
 /// so `--set model.variant=ID-SP` works without shell quoting.
 pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ConfigError> {
-    let fail = |reason: &str| ConfigError::Override {
-        assignment: assignment.to_string(),
-        reason: reason.to_string(),
-    };
+    let fail = |reason: &str| ConfigError::Override { assignment: assignment.to_string(), reason: reason.to_string() };
     let (path, raw) = assignment.split_once('=').ok_or_else(|| fail("expected section.key=value"))?;
     let path = path.trim();
     let keys: Vec<&str> = path.split('.').collect();
@@ -23,9 +20,7 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
     let mut node = table;
     for key in parents {
         let entry = node.entry(key.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        node = entry
-            .as_table_mut()
-            .ok_or_else(|| fail(&format!("`{key}` is a value, not a section")))?;
+        node = entry.as_table_mut().ok_or_else(|| fail(&format!("`{key}` is a value, not a section")))?;
     }
     if node.get(*last).is_some_and(toml::Value::is_table) {
         return Err(fail(&format!("`{path}` is a section; set one of its keys instead")));

@@ -27,8 +27,7 @@ pub enum Variant {
 }
 
 impl Variant {
-    pub const ALL: [Variant; 5] =
-        [Variant::IdSp, Variant::LfSp, Variant::IdRp, Variant::IdrwSp, Variant::IdrwRp];
+    pub const ALL: [Variant; 5] = [Variant::IdSp, Variant::LfSp, Variant::IdRp, Variant::IdrwSp, Variant::IdrwRp];
 
     pub fn name(self) -> &'static str {
         match self {

@@ -74,7 +74,8 @@ fn unknown_render_backend_is_refused_by_name() {
 
 #[test]
 fn the_room_as_the_authors_built_it_is_a_setting_and_bad_values_are_named() {
-    let c = load(&profile("cpu"), &["playroom.push_frame=\"agent\"", "playroom.push_point=\"centroid\"", "playroom.wall_texture=0.4"]).unwrap();
+    let c =
+        load(&profile("cpu"), &["playroom.push_frame=\"agent\"", "playroom.push_point=\"centroid\"", "playroom.wall_texture=0.4"]).unwrap();
     assert_eq!((c.playroom.push_frame, c.playroom.push_point, c.playroom.wall_texture), (PushFrame::Agent, PushPoint::Centroid, 0.4));
     let d = load(&profile("cpu"), &[]).unwrap();
     assert_eq!((d.playroom.push_frame, d.playroom.push_point, d.playroom.wall_texture), (PushFrame::World, PushPoint::Centre, 0.0));
@@ -97,11 +98,7 @@ fn the_unit_of_c_is_the_papers_unless_asked_and_a_bad_one_is_named() {
 
 #[test]
 fn overrides_apply_in_order_and_parse_toml_values() {
-    let c = load(
-        &profile("cpu"),
-        &["policy.beta=2.5", "policy.loss_bins=[0.1, 0.2]", "model.variant=LF-SP", "policy.beta=3"],
-    )
-    .unwrap();
+    let c = load(&profile("cpu"), &["policy.beta=2.5", "policy.loss_bins=[0.1, 0.2]", "model.variant=LF-SP", "policy.beta=3"]).unwrap();
     assert_eq!(c.policy.beta, 3.0);
     assert_eq!(c.policy.loss_bins, vec![0.1, 0.2]);
     assert_eq!(c.model.variant, Variant::LfSp);
@@ -201,7 +198,9 @@ fn a_listener_on_the_network_needs_tls_or_a_password_unless_insecure() {
     let refused = |sets: &[&str]| {
         let msg = error(&cpu, sets);
         assert!(
-            msg.starts_with("invalid config: network.listen: ") && msg.contains("is not loopback") && msg.contains("network.insecure = true"),
+            msg.starts_with("invalid config: network.listen: ")
+                && msg.contains("is not loopback")
+                && msg.contains("network.insecure = true"),
             "{sets:?}: {msg}"
         );
         msg
@@ -211,7 +210,11 @@ fn a_listener_on_the_network_needs_tls_or_a_password_unless_insecure() {
     // Looks like loopback by prefix, resolves anywhere.
     refused(&["network.listen=[\"tcp/127.0.0.1.nip.io:7447\"]"]);
     // Certificates secure tls/ endpoints only; a plain tcp/ one beside them is still open.
-    let tls = ["network.tls_root_ca=/etc/playroom/ca.pem", "network.tls_certificate=/etc/playroom/server.pem", "network.tls_private_key=/etc/playroom/server.key"];
+    let tls = [
+        "network.tls_root_ca=/etc/playroom/ca.pem",
+        "network.tls_certificate=/etc/playroom/server.pem",
+        "network.tls_private_key=/etc/playroom/server.key",
+    ];
     let msg = refused(&[&["network.listen=[\"tls/0.0.0.0:7447\", \"tcp/0.0.0.0:7448\"]"], &tls[..]].concat());
     assert!(msg.contains("tcp/0.0.0.0:7448") && !msg.contains("tls/0.0.0.0:7447"), "{msg}");
     // A certificate without its key is no TLS listener.
@@ -223,7 +226,14 @@ fn a_listener_on_the_network_needs_tls_or_a_password_unless_insecure() {
     accepted(&["network.listen=[\"tcp/0.0.0.0:7447\"]", "network.auth_dictionary_file=/etc/playroom/users.txt"]);
     let c = accepted(&["network.listen=[\"tcp/0.0.0.0:7447\", \"tcp/10.0.0.5:7448\"]", "network.insecure=true"]);
     assert!(c.network.insecure);
-    for e in ["tcp/127.0.0.1:7447", "tcp/127.1.2.3:7447", "tcp/[::1]:7447", "tcp/localhost:7447", "tcp/127.0.0.1:7447#iface=lo", "tcp/[::ffff:127.0.0.1]:7447"] {
+    for e in [
+        "tcp/127.0.0.1:7447",
+        "tcp/127.1.2.3:7447",
+        "tcp/[::1]:7447",
+        "tcp/localhost:7447",
+        "tcp/127.0.0.1:7447#iface=lo",
+        "tcp/[::ffff:127.0.0.1]:7447",
+    ] {
         accepted(&[&format!("network.listen=[\"{e}\"]")]);
     }
     for e in ["tls/127.0.0.1:7447", "tls/[::1]:7447", "tls/localhost:7447"] {

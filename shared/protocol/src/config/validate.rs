@@ -17,9 +17,7 @@ fn at_least(value: u64, min: u64, field: &str) -> Check {
 }
 
 fn device(value: &str, field: &str) -> Check {
-    let ok = value == "cpu"
-        || value == "cuda"
-        || value.strip_prefix("cuda:").is_some_and(|n| n.parse::<usize>().is_ok());
+    let ok = value == "cpu" || value == "cuda" || value.strip_prefix("cuda:").is_some_and(|n| n.parse::<usize>().is_ok());
     rule(ok, field, || format!("must be `cpu`, `cuda` or `cuda:N`, got `{value}`"))
 }
 
@@ -72,17 +70,10 @@ fn playroom(c: &Config) -> Check {
     positive(p.step_seconds.into(), "playroom.step_seconds")?;
     at_least(p.substeps.into(), 1, "playroom.substeps")?;
     rule(p.friction >= 0.0, "playroom.friction", || format!("must be >= 0, got {}", p.friction))?;
-    rule(p.object_linear_damping >= 0.0, "playroom.object_linear_damping", || {
-        format!("must be >= 0, got {}", p.object_linear_damping)
-    })?;
-    rule(p.object_angular_damping >= 0.0, "playroom.object_angular_damping", || {
-        format!("must be >= 0, got {}", p.object_angular_damping)
-    })?;
+    rule(p.object_linear_damping >= 0.0, "playroom.object_linear_damping", || format!("must be >= 0, got {}", p.object_linear_damping))?;
+    rule(p.object_angular_damping >= 0.0, "playroom.object_angular_damping", || format!("must be >= 0, got {}", p.object_angular_damping))?;
     rule(p.scene_length_min < p.scene_length_max, "playroom.scene_length_min", || {
-        format!(
-            "must be below playroom.scene_length_max ({}), got {}",
-            p.scene_length_max, p.scene_length_min
-        )
+        format!("must be below playroom.scene_length_max ({}), got {}", p.scene_length_max, p.scene_length_min)
     })?;
     // A scene must hold at least one whole slice window, or no slice can ever be cut from it.
     let window = (c.policy.horizon + 2) as u64;
@@ -113,14 +104,10 @@ fn policy(c: &Config) -> Check {
     let p = &c.policy;
     at_least(p.candidates as u64, 1, "policy.candidates")?;
     rule(p.horizon >= 1, "policy.horizon", || format!("T must be at least 1, got {}", p.horizon))?;
-    rule(p.beta.is_finite() && p.beta >= 0.0, "policy.beta", || {
-        format!("must be a finite number ≥ 0, got {}", p.beta)
-    })?;
+    rule(p.beta.is_finite() && p.beta >= 0.0, "policy.beta", || format!("must be a finite number ≥ 0, got {}", p.beta))?;
     rule(!p.loss_bins.is_empty(), "policy.loss_bins", || "must hold at least one threshold".into())?;
     for (i, &b) in p.loss_bins.iter().enumerate() {
-        rule(b.is_finite() && b >= 0.0, "policy.loss_bins", || {
-            format!("entry {i} must be a finite loss ≥ 0, got {b}")
-        })?;
+        rule(b.is_finite() && b >= 0.0, "policy.loss_bins", || format!("entry {i} must be a finite loss ≥ 0, got {b}"))?;
     }
     increasing(&p.loss_bins, "policy.loss_bins")?;
     device(&p.device, "policy.device")?;
@@ -134,10 +121,7 @@ fn training(c: &Config) -> Check {
     at_least(t.actors as u64, 1, "training.actors")?;
     at_least(t.batch_size as u64, 1, "training.batch_size")?;
     rule(t.batch_size.is_multiple_of(t.actors), "training.batch_size", || {
-        format!(
-            "must be divisible by training.actors ({}) so every actor contributes equally, got {}",
-            t.actors, t.batch_size
-        )
+        format!("must be divisible by training.actors ({}) so every actor contributes equally, got {}", t.actors, t.batch_size)
     })?;
     at_least(t.gather_per_batch as u64, 1, "training.gather_per_batch")?;
     let window = c.policy.horizon + 2;
@@ -161,8 +145,7 @@ fn training(c: &Config) -> Check {
 
 fn transport(c: &Config) -> Check {
     let t = &c.transport;
-    let name_ok = !t.service_prefix.is_empty()
-        && t.service_prefix.chars().all(|ch| ch.is_ascii_alphanumeric() || "-_/".contains(ch));
+    let name_ok = !t.service_prefix.is_empty() && t.service_prefix.chars().all(|ch| ch.is_ascii_alphanumeric() || "-_/".contains(ch));
     rule(name_ok, "transport.service_prefix", || {
         format!("must be non-empty ASCII letters, digits, '-', '_' or '/', got `{}`", t.service_prefix)
     })?;
@@ -195,9 +178,7 @@ fn evaluation(c: &Config) -> Check {
         rule(a.is_finite() && a > 0.0, "evaluation.probe_alphas", || format!("entry {i} must be positive, got {a}"))?;
     }
     increasing(&e.probe_alphas, "evaluation.probe_alphas")?;
-    rule((0.0..=1.0).contains(&e.probe_l1_ratio), "evaluation.probe_l1_ratio", || {
-        format!("must lie in [0, 1], got {}", e.probe_l1_ratio)
-    })
+    rule((0.0..=1.0).contains(&e.probe_l1_ratio), "evaluation.probe_l1_ratio", || format!("must lie in [0, 1], got {}", e.probe_l1_ratio))
 }
 
 fn network(c: &Config) -> Check {
@@ -206,9 +187,7 @@ fn network(c: &Config) -> Check {
         && !n.topic_prefix.starts_with('/')
         && !n.topic_prefix.ends_with('/')
         && n.topic_prefix.chars().all(|ch| ch.is_ascii_alphanumeric() || "-_/".contains(ch));
-    rule(prefix_ok, "network.topic_prefix", || {
-        format!("must be ASCII letters, digits, '-', '_' or inner '/', got `{}`", n.topic_prefix)
-    })?;
+    rule(prefix_ok, "network.topic_prefix", || format!("must be ASCII letters, digits, '-', '_' or inner '/', got `{}`", n.topic_prefix))?;
     for (list, field) in [(&n.listen, "network.listen"), (&n.connect, "network.connect")] {
         for e in list.iter() {
             let ok = e.split_once('/').is_some_and(|(proto, addr)| matches!(proto, "tcp" | "tls") && addr.contains(':'));

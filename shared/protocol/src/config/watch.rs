@@ -31,14 +31,7 @@ pub struct WatchConfig {
 
 impl Default for WatchConfig {
     fn default() -> Self {
-        WatchConfig {
-            enabled: true,
-            address: "127.0.0.1".into(),
-            port: 8787,
-            preview_every: 5,
-            map_grid: 21,
-            trail: 200,
-        }
+        WatchConfig { enabled: true, address: "127.0.0.1".into(), port: 8787, preview_every: 5, map_grid: 21, trail: 200 }
     }
 }
 

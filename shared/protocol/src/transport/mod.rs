@@ -13,17 +13,19 @@
 //! - `preview` (pub-sub `[u8]` + [`PreviewHeader`]): actors → the live page (`learner watch`), the
 //!   newest few per actor; overflow replaces the oldest, so a slow or dead page never holds an actor.
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeSpecifier, AttributeVerifier};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::wire::{HistorySlice, Preview, PreviewHeader, PreviewLayout, ProgressHeader, SliceHeader, SliceLayout, WeightsHeader, FORMAT_VERSION};
 use crate::Config;
+use crate::wire::{
+    FORMAT_VERSION, HistorySlice, Preview, PreviewHeader, PreviewLayout, ProgressHeader, SliceHeader, SliceLayout, WeightsHeader,
+};
 
 mod ports;
 pub use ports::{ActorPorts, LearnerPorts};
@@ -117,9 +119,7 @@ impl std::fmt::Debug for Transport {
 
 fn service_name(prefix: &str, name: &str) -> Result<ServiceName, TransportError> {
     let full = format!("{prefix}/{name}");
-    full.as_str()
-        .try_into()
-        .map_err(|e| TransportError::Service { service: full.clone(), message: format!("invalid name: {e:?}") })
+    full.as_str().try_into().map_err(|e| TransportError::Service { service: full.clone(), message: format!("invalid name: {e:?}") })
 }
 
 fn attributes(config: &Config) -> Vec<(&'static str, String)> {
@@ -458,7 +458,12 @@ impl Transport {
     }
 
     /// Write one preview straight into a loaned sample and send it (an actor's path to the page).
-    pub fn publish_preview(publisher: &PreviewPublisher, layout: &PreviewLayout, header: PreviewHeader, view: PreviewView<'_>) -> Result<usize, TransportError> {
+    pub fn publish_preview(
+        publisher: &PreviewPublisher,
+        layout: &PreviewLayout,
+        header: PreviewHeader,
+        view: PreviewView<'_>,
+    ) -> Result<usize, TransportError> {
         let err = |e: &dyn std::fmt::Debug| TransportError::Port { service: "preview".into(), message: format!("{e:?}") };
         let mut sample = publisher.loan_slice_uninit(layout.payload_len()).map_err(|e| err(&e))?;
         *sample.user_header_mut() = header;

@@ -67,9 +67,8 @@ impl SliceLimits {
     }
 
     fn truth(&self, g: &GroundTruth) -> Result<(), &'static str> {
-        let counts_ok = g.n_objects <= self.n_objects.min(MAX_OBJECTS as u32)
-            && g.n_in_view <= g.n_objects
-            && g.n_actionable <= g.n_in_view;
+        let counts_ok =
+            g.n_objects <= self.n_objects.min(MAX_OBJECTS as u32) && g.n_in_view <= g.n_objects && g.n_actionable <= g.n_in_view;
         if !counts_ok {
             return Err("truth.counts");
         }

@@ -18,7 +18,7 @@ mod limits;
 mod preview;
 mod stats;
 pub use action::ActionLayout;
-pub use limits::{SliceLimits, ACTION_TOLERANCE, SHAPES};
+pub use limits::{ACTION_TOLERANCE, SHAPES, SliceLimits};
 pub use preview::{Preview, PreviewHeader, PreviewLayout};
 pub use stats::PlayStats;
 
@@ -155,8 +155,7 @@ pub enum SliceError {
 
 impl SliceError {
     /// The reasons a learner counts refusals by, in the order of metrics.csv's `refused_*` columns.
-    pub const REASONS: [&'static str; 7] =
-        ["format_version", "length", "non_finite", "actor_id", "out_of_range", "counters", "takeover"];
+    pub const REASONS: [&'static str; 7] = ["format_version", "length", "non_finite", "actor_id", "out_of_range", "counters", "takeover"];
 
     /// This error's index in [`SliceError::REASONS`].
     pub fn reason(&self) -> usize {
@@ -236,12 +235,7 @@ impl HistorySlice {
     }
 
     /// Check a received header and payload against this process's layout and decode them.
-    pub fn decode(
-        header: &SliceHeader,
-        payload: &[u8],
-        layout: &SliceLayout,
-        max_actors: usize,
-    ) -> Result<HistorySlice, SliceError> {
+    pub fn decode(header: &SliceHeader, payload: &[u8], layout: &SliceLayout, max_actors: usize) -> Result<HistorySlice, SliceError> {
         header.check(payload.len(), layout, max_actors)?;
         let (actions, rest) = payload.split_at(layout.actions_len());
         let (masked, rest) = rest.split_at(layout.actions_len());

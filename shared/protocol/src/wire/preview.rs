@@ -6,7 +6,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use super::{put_bytes, put_f32s, SliceError, FORMAT_VERSION};
+use super::{FORMAT_VERSION, SliceError, put_bytes, put_f32s};
 use crate::{Config, GroundTruth};
 
 /// Header of one preview.
@@ -131,9 +131,7 @@ impl Preview {
             return Err(SliceError::NonFinite { section: "truth" });
         }
         let action = super::get_f32s(a, "action")?;
-        if truth.n_objects as usize > crate::ground_truth::MAX_OBJECTS
-            || truth.objects.iter().any(|o| o.shape_id >= super::SHAPES)
-        {
+        if truth.n_objects as usize > crate::ground_truth::MAX_OBJECTS || truth.objects.iter().any(|o| o.shape_id >= super::SHAPES) {
             return Err(SliceError::OutOfRange { section: "truth" });
         }
         Ok(Preview { header: *header, truth, action, frames: frames.to_vec() })

@@ -36,7 +36,13 @@ impl PlayStats {
 
     /// Write these counts into a slice header.
     pub fn into_header(self, h: SliceHeader) -> SliceHeader {
-        SliceHeader { env_steps: self.env_steps, play_steps: self.play_steps, play2_steps: self.play2_steps, distance_sum: self.distance_sum, ..h }
+        SliceHeader {
+            env_steps: self.env_steps,
+            play_steps: self.play_steps,
+            play2_steps: self.play2_steps,
+            distance_sum: self.distance_sum,
+            ..h
+        }
     }
 
     /// What was counted since `earlier` (never negative).

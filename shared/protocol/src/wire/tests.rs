@@ -65,10 +65,7 @@ fn wrong_lengths_are_refused() {
     // A slice from a process with another image size: the header says so and is refused.
     let other = SliceLayout { frame_bytes: 64 * 64 * 3, ..l };
     let s2 = slice(&other);
-    assert!(matches!(
-        HistorySlice::decode(&s2.header, &encode(&s2, &other), &l, 16),
-        Err(SliceError::Length { section: "frames", .. })
-    ));
+    assert!(matches!(HistorySlice::decode(&s2.header, &encode(&s2, &other), &l, 16), Err(SliceError::Length { section: "frames", .. })));
 }
 
 #[test]

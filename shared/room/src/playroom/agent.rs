@@ -1,8 +1,8 @@
 //! The agent: a sphere resting on the floor with a camera at its centre. It only moves
 //! forward/backward and turns, so it never tips; its pose is three numbers.
 
-use rapier3d::glamx::Vec3;
 use protocol::config::PlayroomConfig;
+use rapier3d::glamx::Vec3;
 
 /// Pose of the agent on the floor.
 #[derive(Debug, Clone, Copy, PartialEq)]

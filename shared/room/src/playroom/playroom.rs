@@ -1,13 +1,13 @@
 //! One playroom: the room's physics, the agent, the renderer, the scene schedule, and the
 //! step that turns an action into a masked action, a new frame and its ground truth.
 
+use protocol::config::{PlayroomConfig, PushFrame, PushPoint};
+use protocol::wire::ActionLayout;
+use protocol::{GroundTruth, MAX_OBJECTS, ObjectTruth};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Mat4, Vec3};
 use rapier3d::math::Pose;
-use protocol::config::{PlayroomConfig, PushFrame, PushPoint};
-use protocol::wire::ActionLayout;
-use protocol::{GroundTruth, MAX_OBJECTS, ObjectTruth};
 
 use super::action;
 use super::agent::{Agent, Move};
@@ -250,10 +250,8 @@ impl Playroom {
 
     /// Actionable objects of the current frame in slot order.
     fn slots(&self) -> Vec<usize> {
-        let actionable: Vec<(usize, [f32; 2])> = (0..self.views.len())
-            .filter(|&i| self.truth.objects[i].actionable == 1)
-            .map(|i| (i, self.views[i].centroid))
-            .collect();
+        let actionable: Vec<(usize, [f32; 2])> =
+            (0..self.views.len()).filter(|&i| self.truth.objects[i].actionable == 1).map(|i| (i, self.views[i].centroid)).collect();
         action::assign_slots(&actionable)
     }
 

@@ -2,8 +2,8 @@
 //! objects. Rebuilt from scratch at every reset, so a scene's trajectory depends only on the scene
 //! draw and the actions (rapier is deterministic for one insertion order and step sequence).
 
-use rapier3d::prelude::*;
 use protocol::config::PlayroomConfig;
+use rapier3d::prelude::*;
 
 use super::PlayroomError;
 use super::shapes::ShapeMesh;
@@ -77,10 +77,7 @@ impl Room {
 
     /// Add a dynamic object with `mesh`'s hull as collider, mass 1 kg (paper), at `pose`.
     pub fn add_object(&mut self, cfg: &PlayroomConfig, mesh: &ShapeMesh, pose: Pose) -> Result<(), PlayroomError> {
-        let collider = ColliderBuilder::convex_hull(&mesh.points)
-            .ok_or(PlayroomError::DegenerateHull)?
-            .mass(1.0)
-            .friction(cfg.friction);
+        let collider = ColliderBuilder::convex_hull(&mesh.points).ok_or(PlayroomError::DegenerateHull)?.mass(1.0).friction(cfg.friction);
         let body = RigidBodyBuilder::dynamic()
             .pose(pose)
             .linear_damping(cfg.object_linear_damping)

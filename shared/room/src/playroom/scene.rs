@@ -3,11 +3,11 @@
 //! uniformly, upright, facing a random direction, clear of the objects; a length uniform in
 //! [scene_length_min, scene_length_max).
 
+use protocol::config::PlayroomConfig;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Quat, Vec3};
 use rapier3d::math::Pose;
-use protocol::config::PlayroomConfig;
 
 use super::agent::Agent;
 use super::shapes::{N_SHAPES, ShapeMesh};

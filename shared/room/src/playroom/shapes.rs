@@ -107,10 +107,7 @@ fn ellipsoid(half: Vec3) -> Vec<Vec3> {
 
 /// A capsule along x: two hemispheres of `radius` whose centres are `half_length` from the middle.
 fn capsule(radius: f32, half_length: f32) -> Vec<Vec3> {
-    ellipsoid(Vec3::splat(radius))
-        .into_iter()
-        .map(|p| Vec3::new(p.y + half_length * p.y.signum(), p.x, p.z))
-        .collect()
+    ellipsoid(Vec3::splat(radius)).into_iter().map(|p| Vec3::new(p.y + half_length * p.y.signum(), p.x, p.z)).collect()
 }
 
 fn cuboid(half: Vec3) -> Vec<Vec3> {

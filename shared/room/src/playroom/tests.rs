@@ -4,11 +4,11 @@
 
 use std::f32::consts::{FRAC_PI_2, PI};
 
+use protocol::config::PlayroomConfig;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::glamx::{Quat, Vec3};
 use rapier3d::math::Pose;
-use protocol::config::PlayroomConfig;
 
 use super::{Playroom, SHAPE_NAMES, ShapeMesh};
 

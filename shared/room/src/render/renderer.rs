@@ -97,7 +97,12 @@ impl Renderer {
     /// Set up a `width`×`height` renderer drawing the room and up to `max_objects` of `meshes`
     /// through `backend` (`WGPU_BACKEND` overrides it).
     pub fn new(
-        width: u32, height: u32, looks: RoomLooks, meshes: &[ShapeMesh], max_objects: usize, backend: RenderBackend,
+        width: u32,
+        height: u32,
+        looks: RoomLooks,
+        meshes: &[ShapeMesh],
+        max_objects: usize,
+        backend: RenderBackend,
     ) -> Result<Renderer, RenderError> {
         let (adapter, device, queue) = pollster::block_on(open_device(backend))?;
         let info = adapter.get_info();
@@ -137,11 +142,7 @@ impl Renderer {
             entries: &[wgpu::BindGroupLayoutEntry {
                 binding: 0,
                 visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
+                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
                 count: None,
             }],
         });
@@ -267,11 +268,7 @@ impl Renderer {
             },
             wgpu::TexelCopyBufferInfo {
                 buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(self.height),
-                },
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: Some(self.height) },
             },
             wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
         );
@@ -338,8 +335,7 @@ fn create_pipeline(device: &wgpu::Device, layout: &wgpu::BindGroupLayout) -> wgp
         immediate_size: 0,
     });
     let vertex_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32];
-    let instance_attributes =
-        wgpu::vertex_attr_array![3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4, 7 => Uint32];
+    let instance_attributes = wgpu::vertex_attr_array![3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4, 7 => Uint32];
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("scene"),
         layout: Some(&pipeline_layout),
