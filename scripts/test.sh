@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Run the whole test suite: set up what is missing (scripts/setup.sh), then test every crate of the
-# workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
+# Run the whole test suite: set up what is missing (scripts/setup.sh), check the format (cargo fmt),
+# then test every crate of the workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
 # the Python module's tests (pytest, shared/gym/tests). Set-up here includes headless Chromium, in
 # which a test opens the live page.
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config` (then the
@@ -16,6 +16,11 @@ echo "==> cargo test --release --workspace $*"
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
+if [ "$#" = 0 ]; then
+  # One format (rustfmt.toml): a tree cargo fmt would rewrite fails the suite, after the tests run.
+  echo "==> cargo fmt --all --check"
+  cargo fmt --all --check >/dev/null || { echo "test.sh: files differ from rustfmt's output; run cargo fmt --all" >&2; status=1; }
+fi
 cargo test --release --workspace "$@" 2>&1 | tee "$log" || status=$?
 if [ "$#" = 0 ]; then
   echo "==> pytest shared/gym/tests"
