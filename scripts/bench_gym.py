@@ -1,16 +1,23 @@
 #!/usr/bin/env python3
 """Steps per second of the Python environments (`playroom`), against the playroom alone in the same
-run: one PlayroomEnv, and PlayroomVectorEnv at 1, 2, 4 and 8 rooms, each stepping uniform random
-actions for `--seconds` (a scene's end resets as a user's loop would). The baseline is the Rust
+run: one PlayroomEnv, and PlayroomVectorEnv at 1, 2, 4 and 8 rooms. The baseline is the Rust
 playroom stepped from Python with nothing around it (`playroom._room.Room`: physics, render,
-readback), so `env_over_room` is what the Gymnasium layer costs and `vector_N_over_env` what N rooms
-on threads buy over one. Writes --json (a flat object) and prints a table.
+readback); with --rust-json, also `actor bench`'s own rate (`env_steps_per_s_cpu`).
 
-Usage: scripts/bench_gym.py [--config configs/cpu.toml] [--seconds 5] [--json bench/raw/gym.json]
+Every contender replays the same seeded room and the same uniform random actions, so all draw the
+same frames; they take turns, `--rounds` rounds of `--steps` steps each, so the host's drift from
+one minute to the next falls on all of them alike. A figure is the median over rounds; a ratio is
+the median of the rounds' ratios. `env_over_room` is what the Gymnasium layer costs;
+`vector_N_over_env` what N rooms on threads buy over one env. Writes --json (a flat object) and
+prints a table.
+
+Usage: scripts/bench_gym.py [--config configs/cpu.toml] [--rounds 5] [--steps 1000]
+                            [--json bench/raw/gym.json] [--rust-json bench/raw/gym_rust.json]
 """
 
 import argparse
 import json
+import statistics
 import time
 
 import numpy as np
@@ -19,82 +26,92 @@ import playroom
 from playroom import _room
 from playroom.env import config_path
 
+VECTOR_SIZES = (1, 2, 4, 8)
 
-def rate(step, seconds):
-    """Steps per second of `step()` (which returns how many env steps it took) over `seconds`."""
-    for _ in range(20):
-        step()  # warm-up: the renderer's first frames
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        n += step()
-    return n / (time.perf_counter() - t0)
+
+def contenders(config, dim):
+    """name -> open(), which returns (step(action) -> env steps taken, close)."""
+    def room():
+        r = _room.Room(config, [], 0)
+
+        def step(a):
+            _, over = r.step(a.tolist())
+            r.frame()
+            if over:
+                r.reset(None)
+            return 1
+        return step, r.close
+
+    def env():
+        e = playroom.PlayroomEnv(config)
+        e.reset(seed=0)
+
+        def step(a):
+            *_, truncated, _ = e.step(a)
+            if truncated:
+                e.reset()
+            return 1
+        return step, e.close
+
+    def vector(n):
+        def make():
+            v = playroom.PlayroomVectorEnv(n, config=config)
+            v.reset(seed=[0] * n)  # every room the same scene, as the single env's
+
+            def step(a):
+                v.step(np.broadcast_to(a, (n, dim)))  # autoreset: a scene's end resets its room
+                return n
+            return step, v.close
+        return make
+
+    out = {"room": room, "env": env}
+    out.update({f"vector_{n}": vector(n) for n in VECTOR_SIZES})
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default="configs/cpu.toml")
-    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--steps", type=int, default=1000, help="steps of each contender per round")
     ap.add_argument("--json")
     ap.add_argument("--rust-json", help="`actor bench --json` of the same run: its env_steps_per_s_cpu is the Rust baseline")
     args = ap.parse_args()
-    rng = np.random.default_rng(0)
-    out = {}
+    config = config_path(args.config)
+    dim = _room.Room(config, [], 0).action_dim
+    actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, dim)).astype(np.float32)
 
-    room = _room.Room(config_path(args.config), [], 0)
-    dim = room.action_dim
-    actions = rng.uniform(-1, 1, (4096, dim)).astype(np.float32).tolist()
-    k = [0]
+    rates = {name: [] for name in contenders(config, dim)}
+    for _ in range(args.rounds):
+        for name, make in contenders(config, dim).items():
+            step, close = make()
+            for a in actions[:20]:
+                step(a)  # warm-up: the renderer's first frames
+            n, t0 = 0, time.perf_counter()
+            for a in actions:
+                n += step(a)
+            rates[name].append(n / (time.perf_counter() - t0))
+            close()
 
-    def room_step():
-        k[0] += 1
-        _, over = room.step(actions[k[0] % 4096])
-        room.frame()
-        if over:
-            room.reset(None)
-        return 1
+    def ratio(a, b):
+        return statistics.median(x / y for x, y in zip(rates[a], rates[b]))
 
-    out["room_steps_per_s"] = rate(room_step, args.seconds)
-    room.close()
-
-    env = playroom.PlayroomEnv(args.config)
-    env.reset(seed=0)
-    batch = rng.uniform(-1, 1, (4096, dim)).astype(np.float32)
-
-    def env_step():
-        k[0] += 1
-        *_, truncated, _ = env.step(batch[k[0] % 4096])
-        if truncated:
-            env.reset()
-        return 1
-
-    out["env_steps_per_s"] = rate(env_step, args.seconds)
-    env.close()
-    out["env_over_room"] = out["env_steps_per_s"] / out["room_steps_per_s"]
+    out = {f"{name}_steps_per_s": statistics.median(r) for name, r in rates.items()}
+    out["env_over_room"] = ratio("env", "room")
+    for n in VECTOR_SIZES:
+        out[f"vector_{n}_over_env"] = ratio(f"vector_{n}", "env")
     if args.rust_json:
         with open(args.rust_json) as f:
             out["rust_env_steps_per_s"] = json.load(f)["env_steps_per_s_cpu"]
         out["env_over_rust"] = out["env_steps_per_s"] / out["rust_env_steps_per_s"]
 
-    for n in (1, 2, 4, 8):
-        envs = playroom.PlayroomVectorEnv(n, config=args.config)
-        envs.reset(seed=0)
-        block = rng.uniform(-1, 1, (64, n, dim)).astype(np.float32)
-
-        def vec_step():
-            k[0] += 1
-            envs.step(block[k[0] % 64])
-            return n
-
-        out[f"vector_{n}_steps_per_s"] = rate(vec_step, args.seconds)
-        out[f"vector_{n}_over_env"] = out[f"vector_{n}_steps_per_s"] / out["env_steps_per_s"]
-        envs.close()
-
+    print(f"{args.rounds} rounds of {args.steps} steps each, the contenders taking turns; medians")
     print(f"{'what':<24} {'steps/s':>10} {'ratio':>8}")
     print(f"{'playroom alone':<24} {out['room_steps_per_s']:>10.0f} {'1.00':>8}")
     print(f"{'PlayroomEnv':<24} {out['env_steps_per_s']:>10.0f} {out['env_over_room']:>8.2f}  (of the playroom alone)")
     if "rust_env_steps_per_s" in out:
         print(f"{'actor bench (Rust)':<24} {out['rust_env_steps_per_s']:>10.0f} {out['env_over_rust']:>8.2f}  (PlayroomEnv over it)")
-    for n in (1, 2, 4, 8):
+    for n in VECTOR_SIZES:
         print(f"{f'PlayroomVectorEnv, {n}':<24} {out[f'vector_{n}_steps_per_s']:>10.0f} {out[f'vector_{n}_over_env']:>8.2f}  (of one PlayroomEnv)")
     if args.json:
         with open(args.json, "w") as f:

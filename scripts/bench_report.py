@@ -81,7 +81,9 @@ def main():
     for path in sorted(glob.glob(os.path.join(args.dir, "raw", "*.json"))):
         # memory.json is read below; pipeline_*.json are the pipeline's own parts, kept apart so their
         # keys do not overwrite the actor and models sections' figures.
-        if os.path.basename(path) == "memory.json" or os.path.basename(path).startswith("pipeline_"):
+        # gym*.json are the Python environments' (read below with a gym_ prefix), whose keys would
+        # otherwise overwrite the actor section's.
+        if os.path.basename(path) == "memory.json" or os.path.basename(path).startswith(("pipeline_", "gym")):
             continue
         out.update({k: v for k, v in load_json(path).items() if isinstance(v, (int, float))})
 
