@@ -246,6 +246,21 @@ impl Rooms {
         Ok(PyBytes::new(py, &all))
     }
 
+    /// What the vector env's `info` holds of every room, without the JSON of `truths`: n_in_view
+    /// and n_actionable (u32 each) and mean_distance (f32), each n little-endian values as bytes.
+    fn summary(&self) -> PyResult<(Vec<u8>, Vec<u8>, Vec<u8>)> {
+        let pool = self.live()?;
+        let (mut in_view, mut actionable, mut distance) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..pool.len() {
+            let room = pool.room(i).map_err(broken)?;
+            let t = room.ground_truth();
+            in_view.extend_from_slice(&t.n_in_view.to_le_bytes());
+            actionable.extend_from_slice(&t.n_actionable.to_le_bytes());
+            distance.extend_from_slice(&t.mean_distance.to_le_bytes());
+        }
+        Ok((in_view, actionable, distance))
+    }
+
     /// Every room's ground truth, as one JSON list.
     fn truths(&self) -> PyResult<String> {
         let pool = self.live()?;

@@ -174,12 +174,13 @@ class PlayroomVectorEnv(VectorEnv):
         return np.frombuffer(self._rooms.frames(), np.uint8).reshape((self.num_envs, *self._shape)).copy()
 
     def _infos(self, masked):
-        truths = json.loads(self._rooms.truths())
+        in_view, actionable, distance = self._rooms.summary()
+        n_actionable = np.frombuffer(actionable, "<u4").astype(np.int64)
         return {
-            "play": np.array([t["n_actionable"] >= 1 for t in truths]),
-            "n_in_view": np.array([t["n_in_view"] for t in truths]),
-            "n_actionable": np.array([t["n_actionable"] for t in truths]),
-            "mean_distance": np.array([t["mean_distance"] for t in truths], np.float32),
+            "play": n_actionable >= 1,
+            "n_in_view": np.frombuffer(in_view, "<u4").astype(np.int64),
+            "n_actionable": n_actionable,
+            "mean_distance": np.frombuffer(distance, "<f4").copy(),
             "masked_action": masked,
         }
 
