@@ -9,9 +9,21 @@ Intrinsically-Motivated, Self-Aware Agents* (NeurIPS 2018), as Gymnasium environ
 `playroom.env` documents the observation, action, reward, `info` and the checks on actions.
 """
 
-import gymnasium
+import os
 
-from .env import PlayroomEnv, PlayroomVectorEnv, SHAPE_NAMES
+# Set before the first room starts Mesa's lavapipe, as scripts/env.sh does for our processes:
+# rasterising 64x64 frames on the calling thread is the fastest (0.16 against 0.27 ms a frame with
+# lavapipe's own threads), and Mesa's window-system layer warns on every start without a runtime
+# directory. A value the user set wins.
+os.environ.setdefault("LP_NUM_THREADS", "0")
+if not os.path.isdir(os.environ.get("XDG_RUNTIME_DIR", "")):
+    _xdg = f"/tmp/playroom-xdg-{os.getuid()}"
+    os.makedirs(_xdg, mode=0o700, exist_ok=True)
+    os.environ["XDG_RUNTIME_DIR"] = _xdg
+
+import gymnasium  # noqa: E402
+
+from .env import PlayroomEnv, PlayroomVectorEnv, SHAPE_NAMES  # noqa: E402
 
 __all__ = ["PlayroomEnv", "PlayroomVectorEnv", "SHAPE_NAMES"]
 
