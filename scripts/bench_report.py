@@ -83,7 +83,7 @@ def main():
         # keys do not overwrite the actor and models sections' figures.
         # gym*.json are the Python environments' (read below with a gym_ prefix), whose keys would
         # otherwise overwrite the actor section's.
-        if os.path.basename(path) == "memory.json" or os.path.basename(path).startswith(("pipeline_", "gym")):
+        if os.path.basename(path) == "memory.json" or os.path.basename(path).startswith(("pipeline_", "gym", "scaling_figures")):
             continue
         out.update({k: v for k, v in load_json(path).items() if isinstance(v, (int, float))})
 
@@ -94,6 +94,14 @@ def main():
         fig = run_figures(path, args.warm_up)
         if fig:
             scaling[n] = fig
+    # The runs' directories are not kept (bench/runs is ignored by git); their figures are, in
+    # raw/scaling_figures.json, so a report of some sections only (`--only`) keeps the others'.
+    figures_path = os.path.join(args.dir, "raw", "scaling_figures.json")
+    if scaling:
+        with open(figures_path, "w") as f:
+            json.dump({str(n): fig for n, fig in sorted(scaling.items())}, f, indent=1)
+    elif os.path.exists(figures_path):
+        scaling = {int(n): fig for n, fig in load_json(figures_path).items()}
     for n, fig in sorted(scaling.items()):
         out[f"scaling_env_steps_per_s_{n}"] = fig["env_steps_per_s"]
         out[f"scaling_updates_per_s_{n}"] = fig["updates_per_s"]
