@@ -58,6 +58,27 @@ fn killing_the_launcher_outright_stops_every_process_of_the_run() {
 }
 
 #[test]
+fn an_interrupt_while_the_processes_start_stops_the_run() {
+    // What a campaign stopped just as a run begins does: SIGINT to a launcher still spawning.
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let prefix = "it-launcher-early-int";
+    let mut launcher = launch(&run, prefix, &[]);
+    let start = Instant::now();
+    // The first child exists once the launcher's handlers are in (they go in before any spawn).
+    while children(launcher.id()).is_empty() {
+        assert!(start.elapsed() < LONG, "the launcher started no process");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    signal(launcher.id(), "INT");
+    let status = wait_exit(&mut launcher, Duration::from_secs(90));
+    let left = protocol::transport::leftovers(prefix);
+    assert!(status.success(), "a launcher interrupted while starting exited with {status}");
+    assert!(left.is_empty(), "iceoryx2 resources of the run remain: {left:?}");
+}
+
+#[test]
 fn actors_that_keep_dying_at_start_are_given_up_and_the_run_stops() {
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();

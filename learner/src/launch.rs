@@ -164,6 +164,11 @@ async fn supervise(config: &Config, run_dir: &Path, resolved: &Path, logs: &Path
             _ = sigint.recv() => break Ok(()),
             _ = tick.tick() => {}
         }
+        // A SIGINT or SIGTERM that came while the processes were starting, before tokio's streams
+        // above existed, is in the flag `termination::install` set up before anything started.
+        if protocol::termination::requested() {
+            break Ok(());
+        }
         // The learner: done when it reached max_updates; resumed from its checkpoint if it crashed.
         if let Some(learner) = &mut learner
             && let Some(status) = learner.exited()
