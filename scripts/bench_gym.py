@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Steps per second of the Python environments (`playroom`), against the playroom alone in the same
 run: one PlayroomEnv, and PlayroomVectorEnv at 1, 2, 4 and 8 rooms. The baseline is the Rust
-playroom stepped from Python with nothing around it (`playroom._room.Room`: physics, render,
-readback); with --rust-json, also `actor bench`'s own rate (`env_steps_per_s_cpu`).
+playroom in a native loop over the same actions (`Room.native_steps_per_s`: physics, render,
+readback, no Python between steps); beside it the same room stepped from Python with nothing
+around it (`playroom._room.Room`), and with --rust-json `actor bench`'s own rate on its own scenes
+(`env_steps_per_s_cpu`).
 
 Every contender replays the same seeded room and the same uniform random actions, so all draw the
 same frames; they take turns, `--rounds` rounds of `--steps` steps each, so the host's drift from
 one minute to the next falls on all of them alike. A figure is the median over rounds; a ratio is
-the median of the rounds' ratios. `env_over_room` is what the Gymnasium layer costs;
+the median of the rounds' ratios. `env_over_native` is what Python and the Gymnasium layer cost;
 `vector_N_over_env` what N rooms on threads buy over one env. Writes --json (a flat object) and
 prints a table.
 
@@ -30,9 +32,16 @@ VECTOR_SIZES = (1, 2, 4, 8)
 
 
 def contenders(config, dim):
-    """name -> open(), which returns (step(action) -> env steps taken, close)."""
+    """name -> open(), which returns (step(action) -> env steps taken, close); for "native", the
+    room itself in place of step."""
+    def native():
+        r = _room.Room(config, [], 0)
+        r.reset(0)
+        return r, r.close
+
     def room():
         r = _room.Room(config, [], 0)
+        r.reset(0)
 
         def step(a):
             _, over = r.step(a.tolist())
@@ -64,7 +73,7 @@ def contenders(config, dim):
             return step, v.close
         return make
 
-    out = {"room": room, "env": env}
+    out = {"native": native, "room": room, "env": env}
     out.update({f"vector_{n}": vector(n) for n in VECTOR_SIZES})
     return out
 
@@ -85,6 +94,12 @@ def main():
     for _ in range(args.rounds):
         for name, make in contenders(config, dim).items():
             step, close = make()
+            if name == "native":
+                # `step` is the room itself: a native loop over the same actions.
+                step.native_steps_per_s(np.ascontiguousarray(actions[:20], "<f4").tobytes())  # warm-up
+                rates[name].append(step.native_steps_per_s(np.ascontiguousarray(actions, "<f4").tobytes()))
+                close()
+                continue
             for a in actions[:20]:
                 step(a)  # warm-up: the renderer's first frames
             n, t0 = 0, time.perf_counter()
@@ -98,6 +113,8 @@ def main():
 
     out = {f"{name}_steps_per_s": statistics.median(r) for name, r in rates.items()}
     out["env_over_room"] = ratio("env", "room")
+    out["env_over_native"] = ratio("env", "native")
+    out["room_over_native"] = ratio("room", "native")
     for n in VECTOR_SIZES:
         out[f"vector_{n}_over_env"] = ratio(f"vector_{n}", "env")
     if args.rust_json:
@@ -107,8 +124,9 @@ def main():
 
     print(f"{args.rounds} rounds of {args.steps} steps each, the contenders taking turns; medians")
     print(f"{'what':<24} {'steps/s':>10} {'ratio':>8}")
-    print(f"{'playroom alone':<24} {out['room_steps_per_s']:>10.0f} {'1.00':>8}")
-    print(f"{'PlayroomEnv':<24} {out['env_steps_per_s']:>10.0f} {out['env_over_room']:>8.2f}  (of the playroom alone)")
+    print(f"{'playroom, native loop':<24} {out['native_steps_per_s']:>10.0f} {'1.00':>8}")
+    print(f"{'playroom from Python':<24} {out['room_steps_per_s']:>10.0f} {out['room_over_native']:>8.2f}  (of the native loop)")
+    print(f"{'PlayroomEnv':<24} {out['env_steps_per_s']:>10.0f} {out['env_over_native']:>8.2f}  (of the native loop)")
     if "rust_env_steps_per_s" in out:
         print(f"{'actor bench (Rust)':<24} {out['rust_env_steps_per_s']:>10.0f} {out['env_over_rust']:>8.2f}  (PlayroomEnv over it)")
     for n in VECTOR_SIZES:

@@ -15,7 +15,7 @@ TARGETS = [
     ("learner_idle_share_16", "learner idle for want of data, 16 actors", "<=", 0.10, "share"),
     ("policy_lag_p99_16", "policy lag p99, 16 actors", "<=", 2, "versions"),
     ("pipeline_efficiency_16", "updates/s, 16 actors / what the cores could do with the parts timed inside the run", ">=", 0.9, "ratio"),
-    ("gym_env_over_rust", "one PlayroomEnv / the Rust playroom (`actor bench`), cpu", ">=", 0.9, "ratio"),
+    ("gym_env_over_native", "one PlayroomEnv / the Rust playroom in a native loop, same frames, cpu", ">=", 0.9, "ratio"),
     ("gym_vector_2_over_env", "PlayroomVectorEnv, 2 rooms / one PlayroomEnv, two cores", ">=", 1.8, "x"),
     ("gym_vector_4_over_env", "PlayroomVectorEnv, 4 rooms / one PlayroomEnv, two cores", ">=", 1.8, "x"),
 ]
@@ -282,8 +282,9 @@ def main():
     if out.get("gym_env_steps_per_s") is not None:
         lines += ["## The Python environments (cpu profile, one process)", "",
                   "| what | steps/s | ratio |", "|---|---|---|",
-                  f"| the playroom alone (`playroom._room.Room`) | {fmt(out['gym_room_steps_per_s'])} | 1 |",
-                  f"| `PlayroomEnv` | {fmt(out['gym_env_steps_per_s'])} | {fmt(out['gym_env_over_room'])}× the playroom alone |",
+                  f"| the Rust playroom in a native loop (`Room.native_steps_per_s`) | {fmt(out.get('gym_native_steps_per_s'))} | 1 |",
+                  f"| the playroom stepped from Python (`playroom._room.Room`) | {fmt(out['gym_room_steps_per_s'])} | {fmt(out.get('gym_room_over_native'))}× the native loop |",
+                  f"| `PlayroomEnv` | {fmt(out['gym_env_steps_per_s'])} | {fmt(out.get('gym_env_over_native'))}× the native loop |",
                   f"| the Rust playroom (`actor bench`, same section) | {fmt(out.get('gym_rust_env_steps_per_s'))} | `PlayroomEnv` {fmt(out.get('gym_env_over_rust'))}× it |"]
         for n in (1, 2, 4, 8):
             lines.append(f"| `PlayroomVectorEnv`, {n} rooms | {fmt(out.get(f'gym_vector_{n}_steps_per_s'))} | {fmt(out.get(f'gym_vector_{n}_over_env'))}× one `PlayroomEnv` |")

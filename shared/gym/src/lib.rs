@@ -11,7 +11,7 @@ use std::path::Path;
 use protocol::Config;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
+use pyo3::types::{PyBytes, PyDict, PyList};
 use room::playroom::Playroom;
 
 mod pool;
@@ -46,6 +46,13 @@ fn action_dim(config: &Config) -> usize {
 /// (height, width) of a frame.
 fn image_shape(config: &Config) -> (usize, usize) {
     (config.playroom.image_height as usize, config.playroom.image_width as usize)
+}
+
+/// `bytes` as rows of `dim` little-endian f32, or None if it is not a whole number of rows.
+fn rows_of(bytes: &[u8], dim: usize) -> Option<Vec<Vec<f32>>> {
+    (dim > 0 && bytes.len() % (dim * 4) == 0).then(|| {
+        bytes.chunks_exact(dim * 4).map(|r| r.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()).collect()
+    })
 }
 
 /// Why `action` cannot be stepped, if it cannot.
@@ -118,6 +125,57 @@ impl Room {
     fn frame<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         let playroom = self.live()?;
         Ok(PyBytes::new(py, playroom.frame()))
+    }
+
+    /// The current frame's ground truth as the env's `info` dict (keys in `playroom.env`), built
+    /// here rather than through JSON since a Gymnasium loop reads it every step.
+    fn info<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let t = *self.live()?.ground_truth();
+        let info = PyDict::new(py);
+        info.set_item("play", t.is_play_state())?;
+        info.set_item("n_objects", t.n_objects)?;
+        info.set_item("n_in_view", t.n_in_view)?;
+        info.set_item("n_actionable", t.n_actionable)?;
+        info.set_item("mean_distance", t.mean_distance)?;
+        info.set_item("agent_position", (t.agent_position[0], t.agent_position[1]))?;
+        info.set_item("agent_yaw", t.agent_yaw)?;
+        let objects = PyList::empty(py);
+        for o in &t.objects[..t.n_objects as usize] {
+            let d = PyDict::new(py);
+            d.set_item("shape", protocol::SHAPE_NAMES[o.shape_id as usize])?;
+            d.set_item("shape_id", o.shape_id)?;
+            d.set_item("in_view", o.in_view != 0)?;
+            d.set_item("actionable", o.actionable != 0)?;
+            d.set_item("distance", o.distance)?;
+            d.set_item("centroid", (o.centroid[0], o.centroid[1]))?;
+            d.set_item("visible_pixels", o.visible_pixels)?;
+            d.set_item("position", (o.position[0], o.position[1], o.position[2]))?;
+            objects.append(d)?;
+        }
+        info.set_item("objects", objects)?;
+        Ok(info)
+    }
+
+    /// Steps per second of the playroom stepping `actions` (n x action_dim f32, little-endian
+    /// bytes) in a native loop, physics + render + readback, without Python between steps: the
+    /// baseline of `scripts/bench_gym.py`, on the same frames as the Python envs it times.
+    fn native_steps_per_s(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<f64> {
+        let playroom = self.live()?;
+        let dim = playroom.action_dim();
+        let rows = rows_of(actions, dim).filter(|r| !r.is_empty());
+        let rows = rows.ok_or_else(|| PyValueError::new_err(format!("actions must be n x {dim} float32, n >= 1")))?;
+        let seconds = py.detach(|| {
+            let start = std::time::Instant::now();
+            for row in &rows {
+                if playroom.step_physics(row).scene_over {
+                    playroom.reset();
+                }
+                playroom.render();
+            }
+            start.elapsed().as_secs_f64()
+        });
+        self.over = false; // any scene that ended was replaced by the next
+        Ok(rows.len() as f64 / seconds)
     }
 
     /// The current frame's ground truth, as JSON (protocol::GroundTruth).
@@ -210,10 +268,7 @@ impl Rooms {
         if actions.len() != n * dim * 4 || mask.len() != n {
             return Err(PyValueError::new_err(format!("actions must be {n} x {dim} float32 and the mask {n} booleans")));
         }
-        let rows: Vec<Vec<f32>> = actions
-            .chunks_exact(dim * 4)
-            .map(|r| r.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
-            .collect();
+        let rows = rows_of(actions, dim).expect("the length was checked");
         for (i, row) in rows.iter().enumerate().filter(|(i, _)| mask[*i]) {
             check_action(row, dim).map_err(|e| PyValueError::new_err(format!("room {i}: {e}")))?;
             if self.over[i] {

@@ -277,3 +277,14 @@ def test_the_vector_env_takes_one_seed_a_seed_per_room_or_a_numpy_integer():
         envs.reset(seed=[1, 2, 3])
     envs.close()
     single.close()
+
+
+def test_the_native_baseline_steps_the_room_it_is_given_and_refuses_a_partial_row():
+    from playroom import _room
+
+    room = _room.Room(SMOKE, [], 0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (30, room.action_dim)).astype("<f4")
+    assert room.native_steps_per_s(actions.tobytes()) > 0
+    with pytest.raises(ValueError, match="float32"):
+        room.native_steps_per_s(actions.tobytes()[:-1])
+    room.step([0.0] * room.action_dim)  # still usable: the scene goes on

@@ -59,36 +59,6 @@ def overrides_list(overrides):
     return [str(o) for o in overrides]
 
 
-def _objects(truth):
-    return [
-        {
-            "shape": SHAPE_NAMES[o["shape_id"]],
-            "shape_id": o["shape_id"],
-            "in_view": bool(o["in_view"]),
-            "actionable": bool(o["actionable"]),
-            "distance": o["distance"],
-            "centroid": tuple(o["centroid"]),
-            "visible_pixels": o["visible_pixels"],
-            "position": tuple(o["position"]),
-        }
-        for o in truth["objects"][: truth["n_objects"]]
-    ]
-
-
-def _info(truth, masked_action):
-    return {
-        "play": truth["n_actionable"] >= 1,
-        "n_objects": truth["n_objects"],
-        "n_in_view": truth["n_in_view"],
-        "n_actionable": truth["n_actionable"],
-        "mean_distance": truth["mean_distance"],
-        "agent_position": tuple(truth["agent_position"]),
-        "agent_yaw": truth["agent_yaw"],
-        "objects": _objects(truth),
-        "masked_action": masked_action,
-    }
-
-
 def _check_reward(reward):
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
@@ -128,17 +98,19 @@ class PlayroomEnv(gym.Env):
         else:
             self._room.reset(None)
         self._seeded = True
-        truth = json.loads(self._room.truth())
-        return self._obs(), _info(truth, np.zeros(self._dim, np.float32))
+        info = self._room.info()
+        info["masked_action"] = np.zeros(self._dim, np.float32)
+        return self._obs(), info
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float32)
         if a.shape != (self._dim,):
             raise ValueError(f"action shape {a.shape}, expected ({self._dim},)")
         masked, over = self._room.step(a.tolist())
-        truth = json.loads(self._room.truth())
-        reward = float(truth["n_actionable"] >= 1) if self._play_reward else 0.0
-        return self._obs(), reward, False, over, _info(truth, np.asarray(masked, np.float32))
+        info = self._room.info()  # the ground truth, as the module docs list it
+        info["masked_action"] = np.asarray(masked, np.float32)
+        reward = float(info["play"]) if self._play_reward else 0.0
+        return self._obs(), reward, False, over, info
 
     def render(self):
         return self._obs() if self.render_mode == "rgb_array" else None
