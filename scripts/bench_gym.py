@@ -91,8 +91,10 @@ def main():
     actions = np.random.default_rng(0).uniform(-1, 1, (args.steps, dim)).astype(np.float32)
 
     rates = {name: [] for name in contenders(config, dim)}
-    for _ in range(args.rounds):
-        for name, make in contenders(config, dim).items():
+    for r in range(args.rounds):
+        order = list(contenders(config, dim).items())
+        order = order[r % len(order):] + order[: r % len(order)]  # each round starts elsewhere
+        for name, make in order:
             step, close = make()
             if name == "native":
                 # `step` is the room itself: a native loop over the same actions.

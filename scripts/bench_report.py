@@ -97,11 +97,13 @@ def main():
     # The runs' directories are not kept (bench/runs is ignored by git); their figures are, in
     # raw/scaling_figures.json, so a report of some sections only (`--only`) keeps the others'.
     figures_path = os.path.join(args.dir, "raw", "scaling_figures.json")
+    kept = {int(n): fig for n, fig in load_json(figures_path).items()} if os.path.exists(figures_path) else {}
     if scaling:
+        scaling = {**kept, **scaling}  # this run's sizes replace those it measured again
         with open(figures_path, "w") as f:
             json.dump({str(n): fig for n, fig in sorted(scaling.items())}, f, indent=1)
-    elif os.path.exists(figures_path):
-        scaling = {int(n): fig for n, fig in load_json(figures_path).items()}
+    else:
+        scaling = kept
     for n, fig in sorted(scaling.items()):
         out[f"scaling_env_steps_per_s_{n}"] = fig["env_steps_per_s"]
         out[f"scaling_updates_per_s_{n}"] = fig["updates_per_s"]

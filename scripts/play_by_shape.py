@@ -92,6 +92,8 @@ def main():
     ap.add_argument("--svg")
     args = ap.parse_args()
     cells = read(args.run_dir, args.window)
+    if not cells:
+        sys.exit(f"play_by_shape: no `policy decisions by state` lines in {args.run_dir}/logs (a random-policy run logs none)")
     windows = sorted({w for _, w in cells})
     rows = {s: [(w, cells[(s, w)][0] / cells[(s, w)][1]) for w in windows if (s, w) in cells and cells[(s, w)][1]]
             for s in range(16)}
@@ -108,11 +110,14 @@ def main():
         f"Play share per shape, {os.path.basename(os.path.normpath(args.run_dir))}")
     last = [w for w in windows if w >= windows[-1] - (windows[-1] - windows[0]) // 10] if windows else []
     print(f"{'shape':<18} {'whole run':>10} {'last tenth':>11}")
-    for s in sorted(range(16), key=lambda s: -sum(cells.get((s, w), [0, 1])[0] for w in last)):
-        total = [sum(cells.get((s, w), [0, 0])[k] for w in windows) for k in (0, 1)]
-        tail = [sum(cells.get((s, w), [0, 0])[k] for w in last) for k in (0, 1)]
-        pct = lambda c: f"{c[0] / c[1]:.1%}" if c[1] else "-"  # noqa: E731
-        print(f"{SHAPES[s]:<18} {pct(total):>10} {pct(tail):>11}")
+    def share_of(s, ws):
+        play, steps = (sum(cells.get((s, w), [0, 0])[k] for w in ws) for k in (0, 1))
+        return play / steps if steps else None
+
+    for s in sorted(range(16), key=lambda s: -(share_of(s, last) or 0.0)):
+        whole, tail = share_of(s, windows), share_of(s, last)
+        pct = lambda v: "-" if v is None else f"{v:.1%}"  # noqa: E731
+        print(f"{SHAPES[s]:<18} {pct(whole):>10} {pct(tail):>11}")
     print(f"wrote {csv_path}", file=sys.stderr)
 
 

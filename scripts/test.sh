@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Run the whole test suite: set up what is missing (scripts/setup.sh), check the format (cargo fmt),
-# then test every crate of the workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
+# Run the whole test suite: set up what is missing (scripts/setup.sh), check the format
+# (cargo fmt), then test every crate of the workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
 # the Python module's tests (pytest, shared/gym/tests). Set-up here includes headless Chromium, in
 # which a test opens the live page.
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config` (then the
@@ -16,10 +16,16 @@ echo "==> cargo test --release --workspace $*"
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
+format=ok
 if [ "$#" = 0 ]; then
   # One format (rustfmt.toml): a tree cargo fmt would rewrite fails the suite, after the tests run.
   echo "==> cargo fmt --all --check"
-  cargo fmt --all --check >/dev/null || { echo "test.sh: files differ from rustfmt's output; run cargo fmt --all" >&2; status=1; }
+  if ! cargo fmt --version >/dev/null 2>&1; then
+    echo "test.sh: rustfmt is not installed (rustup component add rustfmt)" >&2; format=missing; status=1
+  elif ! differ="$(cargo fmt --all -- --check -l 2>&1)"; then
+    echo "test.sh: these files differ from rustfmt's output (run cargo fmt --all):" >&2
+    echo "$differ" | sed 's/^/  /' >&2; format=differs; status=1
+  fi
 fi
 cargo test --release --workspace "$@" 2>&1 | tee "$log" || status=$?
 if [ "$#" = 0 ]; then
@@ -30,4 +36,5 @@ fi
 # ..." line (an error, e.g. a test that cannot be collected, counts as a failure).
 awk '/^test result:/ || / passed| failed| error/ && / in [0-9.]+s/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^(failed|errors?)/) f += $i } }
      END { printf "%d passed, %d failed\n", p, f }' "$log"
+[ "$format" = ok ] || echo "format check: $format"
 exit "$status"

@@ -412,6 +412,7 @@ mod tests {
     fn three_edges_spread_the_calibrated_c_as_the_paper_spread_its_two_object_bins() {
         assert_eq!(loss_bins(0.3, 1), "0.3");
         let bins: Vec<f64> = loss_bins(0.28, 3).split(", ").map(|b| b.parse().unwrap()).collect();
+        assert_eq!(bins.len(), 3, "{bins:?}");
         for (b, paper) in bins.iter().zip([0.28, 0.44, 0.59]) {
             assert!((b - paper).abs() < 1e-12, "{bins:?}");
         }

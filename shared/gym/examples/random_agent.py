@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """A random agent in the playroom: the share of its steps in a play state (an object in view and
-within reach), the figure the paper's random policy (ID-RP) reports as 0.4% at its push scale."""
+within reach). On the cpu profile, whose pushes reach 4 N, a random policy plays about 8% of its
+steps (one scene's share varies widely); at the paper's 30 N it plays 0.3-0.4%, the paper's ID-RP
+figure."""
 
 import gymnasium as gym
 

@@ -66,7 +66,7 @@ def main():
             net(frames(obs))                              # sizes the lazy layers
     target.requires_grad_(False)
     opt = torch.optim.Adam([*policy.parameters(), *predictor.parameters()], lr=3e-4)
-    gamma, reward_scale = 0.99, 1.0
+    gamma, reward_scale = 0.99, None
     play, window, t0 = [], 0, time.perf_counter()
 
     for update in range(args.steps // (args.rollout * args.envs)):
@@ -86,7 +86,8 @@ def main():
         # Rewards in units of their running scale; returns bootstrapped, ignoring scene ends, as
         # RND treats its intrinsic stream (a scene's end is not the end of what can be learned).
         r = torch.stack(rewards)                                          # (rollout, envs)
-        reward_scale = 0.99 * reward_scale + 0.01 * r.std().item()
+        std = r.std().item()
+        reward_scale = std if reward_scale is None else 0.99 * reward_scale + 0.01 * std
         with torch.no_grad():
             ret = policy(frames(obs))[1]
         returns = []

@@ -164,6 +164,9 @@ impl Room {
         let dim = playroom.action_dim();
         let rows = rows_of(actions, dim).filter(|r| !r.is_empty());
         let rows = rows.ok_or_else(|| PyValueError::new_err(format!("actions must be n x {dim} float32, n >= 1")))?;
+        for (i, row) in rows.iter().enumerate() {
+            check_action(row, dim).map_err(|e| PyValueError::new_err(format!("row {i}: {e}")))?;
+        }
         let seconds = py.detach(|| {
             let start = std::time::Instant::now();
             for row in &rows {
@@ -172,7 +175,7 @@ impl Room {
                 }
                 playroom.render();
             }
-            start.elapsed().as_secs_f64()
+            start.elapsed().as_secs_f64().max(1e-9)
         });
         self.over = false; // any scene that ended was replaced by the next
         Ok(rows.len() as f64 / seconds)

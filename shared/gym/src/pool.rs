@@ -3,7 +3,8 @@
 //! Starting a thread per room per step cost more than the step on a loaded two-core machine (the
 //! vector env ran slower than one env), so the rooms are split into one share per core: the
 //! caller's thread steps share 0 and one long-lived worker per other share steps its own, woken by
-//! a channel message per step.
+//! a channel message per step. The threads do not survive a `fork()`: a child process builds its
+//! own rooms (as Gymnasium's async vector env does with its workers).
 
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -80,18 +81,37 @@ impl Pool {
         }
         drop(done);
         let mut results: Vec<Option<PhysicsStep>> = (0..self.rooms.len()).map(|_| None).collect();
+        // A broken room is reported only once every share has finished this step, so no worker is
+        // still stepping a room when the caller gets control back (and may reset it).
+        let mut broken = None;
         for i in (0..self.rooms.len()).step_by(self.shares) {
             if mask[i] {
-                results[i] = Some(step_one(&self.rooms[i], &rows[i]).ok_or(Broken(i))?);
+                match step_one(&self.rooms[i], &rows[i]) {
+                    Some(r) => results[i] = Some(r),
+                    None => {
+                        broken.get_or_insert(Broken(i));
+                    }
+                }
             }
         }
         let stepped_elsewhere = (0..self.rooms.len()).filter(|i| i % self.shares != 0 && mask[*i]).count();
         for _ in 0..stepped_elsewhere {
-            // A worker that panicked drops its sender: the count comes up short and recv fails.
-            let (i, r) = finished.recv().map_err(|_| self.first_broken())?;
-            results[i] = Some(r.ok_or(Broken(i))?);
+            match finished.recv() {
+                Ok((i, Some(r))) => results[i] = Some(r),
+                Ok((i, None)) => {
+                    broken.get_or_insert(Broken(i));
+                }
+                // Every sender is gone, so every worker is done with this job: one panicked.
+                Err(_) => {
+                    broken.get_or_insert_with(|| self.first_broken());
+                    break;
+                }
+            }
         }
-        Ok(results)
+        match broken {
+            Some(b) => Err(b),
+            None => Ok(results),
+        }
     }
 
     fn first_broken(&self) -> Broken {

@@ -288,3 +288,30 @@ def test_the_native_baseline_steps_the_room_it_is_given_and_refuses_a_partial_ro
     with pytest.raises(ValueError, match="float32"):
         room.native_steps_per_s(actions.tobytes()[:-1])
     room.step([0.0] * room.action_dim)  # still usable: the scene goes on
+
+
+def test_the_vector_env_steps_every_room_as_a_single_env_would():
+    # More rooms than cores, so each thread's share holds several rooms; every room its own seed.
+    seeds = [11, 12, 13, 14, 15]
+    n = len(seeds)
+    envs = playroom.PlayroomVectorEnv(n, config=SMOKE)
+    singles = [playroom.PlayroomEnv(SMOKE) for _ in seeds]
+    obs, _ = envs.reset(seed=seeds)
+    for i, (env, seed) in enumerate(zip(singles, seeds)):
+        assert np.array_equal(obs[i], env.reset(seed=seed)[0]), f"room {i}'s first frame"
+    rng = np.random.default_rng(3)
+    for step in range(12):
+        actions = rng.uniform(-1, 1, (n, envs.single_action_space.shape[0])).astype(np.float32)
+        obs, _, _, truncated, info = envs.step(actions)
+        for i, env in enumerate(singles):
+            o, _, _, t, single = env.step(actions[i])
+            assert np.array_equal(obs[i], o), f"room {i}, step {step}: frames differ"
+            assert bool(truncated[i]) == t
+            assert (info["play"][i], info["n_in_view"][i], info["n_actionable"][i]) == (single["play"], single["n_in_view"], single["n_actionable"])
+            assert info["mean_distance"][i] == pytest.approx(single["mean_distance"], abs=1e-6)
+            assert np.array_equal(info["masked_action"][i], single["masked_action"])
+        if truncated.any():
+            break
+    envs.close()
+    for env in singles:
+        env.close()

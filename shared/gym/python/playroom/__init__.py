@@ -13,13 +13,16 @@ import os
 
 # Set before the first room starts Mesa's lavapipe, as scripts/env.sh does for our processes:
 # rasterising 64x64 frames on the calling thread is the fastest (0.16 against 0.27 ms a frame with
-# lavapipe's own threads), and Mesa's window-system layer warns on every start without a runtime
-# directory. A value the user set wins.
+# lavapipe's own threads); a LP_NUM_THREADS the user set wins. Mesa's window-system layer warns on
+# every start without a runtime directory, so one that is unset or missing gets a private one
+# (owner-only, as env.sh makes it).
 os.environ.setdefault("LP_NUM_THREADS", "0")
 if not os.path.isdir(os.environ.get("XDG_RUNTIME_DIR", "")):
     _xdg = f"/tmp/playroom-xdg-{os.getuid()}"
     os.makedirs(_xdg, mode=0o700, exist_ok=True)
-    os.environ["XDG_RUNTIME_DIR"] = _xdg
+    if os.stat(_xdg).st_uid == os.getuid():
+        os.chmod(_xdg, 0o700)
+        os.environ["XDG_RUNTIME_DIR"] = _xdg
 
 import gymnasium  # noqa: E402
 

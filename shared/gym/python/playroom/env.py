@@ -9,7 +9,9 @@ our actors step (`shared/room`), through the native module `playroom._room`.
 - Reward: 0 (the paper's agents have none), or with `reward="play"` 1 in a play state.
 - `truncated` at a scene's end (its length, or an object that left the room); never `terminated`.
 - `info`: the ground truth of the frame (objects in view and actionable, distances, centroids,
-  positions, the play state) and the action as it acted (`masked_action`).
+  positions, the play state) and the action as it acted (`masked_action`). Distances, centroids
+  and positions are the room's float32 values widened to Python floats (0.1 reads
+  0.10000000149011612), as numpy's float32 would give them.
 """
 
 import json
