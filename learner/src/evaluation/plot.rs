@@ -83,8 +83,10 @@ fn register_font() -> Result<()> {
 
 /// One run's curves and how it is labelled.
 struct Run {
-    /// The variant: runs of one variant (its seeds) are drawn as one group.
+    /// The variant (with its horizon where the runs drawn have several): runs of one label (its
+    /// seeds) are drawn as one group.
     label: String,
+    horizon: usize,
     n_objects: usize,
     metrics: Table,
     validation: Option<Table>,
@@ -231,17 +233,31 @@ fn read_run(dir: &Path) -> Result<Run> {
     let validation_path = dir.join(run_dir::VALIDATION_CSV);
     Ok(Run {
         label: config.model.variant.to_string(),
+        horizon: config.policy.horizon,
         n_objects: config.playroom.n_objects,
         metrics: read(dir.join(run_dir::METRICS_CSV))?,
         validation: if validation_path.exists() { Some(read(validation_path)?) } else { None },
     })
 }
 
+/// A variant drawn at more than one horizon (ID-SP at T = 5 and T = 40, as the two-object runs
+/// compare) gets the horizon in its label, so its horizons are separate groups.
+fn label_horizons(runs: &mut [Run]) {
+    let variants: Vec<String> = runs.iter().map(|r| r.label.clone()).collect();
+    for (i, variant) in variants.iter().enumerate() {
+        let several = runs.iter().zip(&variants).any(|(r, v)| v == variant && r.horizon != runs[i].horizon);
+        if several {
+            runs[i].label = format!("{variant}, T = {}", runs[i].horizon);
+        }
+    }
+}
+
 /// Entry point of `learner plot`; returns the PNGs written.
 pub fn plot(args: &PlotArgs) -> Result<Vec<PathBuf>> {
     register_font()?;
     // Runs of one variant share a colour and a legend entry: their seeds around their mean.
-    let runs: Vec<Run> = args.run_dirs.iter().map(|d| read_run(d)).collect::<Result<_>>()?;
+    let mut runs: Vec<Run> = args.run_dirs.iter().map(|d| read_run(d)).collect::<Result<_>>()?;
+    label_horizons(&mut runs);
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
 
     let mut figures: Vec<(&str, &str, &str, Scale, Vec<Series>)> = Vec::new();
@@ -324,6 +340,15 @@ mod tests {
         let bytes = std::fs::read(path).unwrap();
         // The PNG signature, and more than a blank image compresses to.
         bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000
+    }
+
+    #[test]
+    fn a_variant_at_two_horizons_is_labelled_by_horizon_and_one_at_one_horizon_is_not() {
+        let run = |label: &str, horizon| Run { label: label.into(), horizon, n_objects: 2, metrics: Table::default(), validation: None };
+        let mut runs = vec![run("ID-SP", 40), run("ID-SP", 5), run("ID-SP", 40), run("LF-SP", 40)];
+        label_horizons(&mut runs);
+        let labels: Vec<&str> = runs.iter().map(|r| r.label.as_str()).collect();
+        assert_eq!(labels, ["ID-SP, T = 40", "ID-SP, T = 5", "ID-SP, T = 40", "LF-SP"]);
     }
 
     #[test]
