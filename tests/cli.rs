@@ -155,12 +155,7 @@ fn a_fresh_start_moves_the_old_run_aside_intact() {
     let mut text = String::new();
     std::io::Read::read_to_string(&mut learner.stderr.take().unwrap(), &mut text).unwrap();
 
-    let aside: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run.replaced-"))
-        .collect();
+    let aside = moved_aside(dir.path());
     assert_eq!(aside.len(), 1, "one copy moved aside: {aside:?}");
     assert!(text.contains(&format!("aside to {}", aside[0].display())), "says where the old run went: {text}");
     assert_eq!(snapshot(&aside[0]), before, "the old run moved aside is intact");

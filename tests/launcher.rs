@@ -133,12 +133,7 @@ fn a_fresh_launch_moves_the_old_run_aside_and_writes_owner_only_files() {
     let text = stderr.join().unwrap();
     assert!(status.success(), "launch --fresh exited with {status}:\n{text}\nlearner log:\n{}", log(&run, "learner"));
 
-    let aside: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("run.replaced-"))
-        .collect();
+    let aside = moved_aside(dir.path());
     assert_eq!(aside.len(), 1, "one copy moved aside: {aside:?}");
     assert!(text.contains(&format!("aside to {}", aside[0].display())), "says where the old run went:\n{text}");
     assert_eq!(snapshot(&aside[0]), before, "the old run moved aside is intact");
