@@ -133,7 +133,8 @@ pub struct PlayroomConfig {
     /// between processes per env step, 0.74 with `gl`; alternated 16-actor runs: `gl` 1.07-1.20x
     /// the updates/s, bench.sh's renderer section; notes/issues.md, sessions 18-20). The
     /// frames are the same bytes (a test renders seeded scenes through both); `WGPU_BACKEND`
-    /// overrides either. The default stays lavapipe, the CPU renderer the project was specified with.
+    /// overrides either. The default is Vulkan, a GPU's own driver where there is one (the paper
+    /// profile); the cpu profile chooses `gl`, the faster of the two on a CPU.
     pub render_backend: RenderBackend,
 }
 
