@@ -164,7 +164,7 @@ fi
 if want gym; then
   echo "==> gym: PlayroomEnv and PlayroomVectorEnv against the playroom alone"
   scripts/setup.sh --quiet
-  GYM_ROUNDS=5; [ "$QUICK" = 1 ] && GYM_ROUNDS=1
+  GYM_ROUNDS=9; [ "$QUICK" = 1 ] && GYM_ROUNDS=1
   # The Rust playroom's own rate (physics + render + readback), measured in the same section.
   "$BIN/actor" bench --config configs/cpu.toml --steps "$STEPS" --actor-steps 0 --json "$OUT/raw/gym_rust.json" >/dev/null
   .venv/bin/python scripts/bench_gym.py --rounds "$GYM_ROUNDS" --json "$OUT/raw/gym.json" --rust-json "$OUT/raw/gym_rust.json" \

@@ -10,16 +10,18 @@ Every contender replays the same seeded room and the same uniform random actions
 same frames; they take turns, `--rounds` rounds of `--steps` steps each, so the host's drift from
 one minute to the next falls on all of them alike. A figure is the median over rounds; a ratio is
 the median of the rounds' ratios. `env_over_native` is what Python and the Gymnasium layer cost;
-`vector_N_over_env` what N rooms on threads buy over one env. Writes --json (a flat object) and
-prints a table.
+`vector_N_over_env` what N rooms on threads buy over one env; `native_2_over_env` what two rooms,
+each in a native loop on a thread of its own with no step in common, give over one env: the most a
+2-room vector env could reach on this host. Writes --json (a flat object) and prints a table.
 
-Usage: scripts/bench_gym.py [--config configs/cpu.toml] [--rounds 5] [--steps 1000]
+Usage: scripts/bench_gym.py [--config configs/cpu.toml] [--rounds 9] [--steps 2000]
                             [--json bench/raw/gym.json] [--rust-json bench/raw/gym_rust.json]
 """
 
 import argparse
 import json
 import statistics
+import threading
 import time
 
 import numpy as np
@@ -38,6 +40,14 @@ def contenders(config, dim):
         r = _room.Room(config, [], 0)
         r.reset(0)
         return r, r.close
+
+    def native_2():
+        # Two rooms drawn as the vector env draws them (lavapipe), each in its own native loop on
+        # a thread of its own, with no step in common: what two rooms can give on this host.
+        rooms = [_room.Room(config, ['playroom.render_backend="vulkan"'], 0) for _ in range(2)]
+        for r in rooms:
+            r.reset(0)
+        return rooms, lambda: [r.close() for r in rooms]
 
     def room():
         r = _room.Room(config, [], 0)
@@ -73,7 +83,7 @@ def contenders(config, dim):
             return step, v.close
         return make
 
-    out = {"native": native, "room": room, "env": env}
+    out = {"native": native, "native_2": native_2, "room": room, "env": env}
     out.update({f"vector_{n}": vector(n) for n in VECTOR_SIZES})
     return out
 
@@ -81,8 +91,8 @@ def contenders(config, dim):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default="configs/cpu.toml")
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--steps", type=int, default=1000, help="steps of each contender per round")
+    ap.add_argument("--rounds", type=int, default=9)
+    ap.add_argument("--steps", type=int, default=2000, help="steps of each contender per round")
     ap.add_argument("--json")
     ap.add_argument("--rust-json", help="`actor bench --json` of the same run: its env_steps_per_s_cpu is the Rust baseline")
     args = ap.parse_args()
@@ -102,6 +112,21 @@ def main():
                 rates[name].append(step.native_steps_per_s(np.ascontiguousarray(actions, "<f4").tobytes()))
                 close()
                 continue
+            if name == "native_2":
+                got = [0.0, 0.0]
+                data = np.ascontiguousarray(actions, "<f4").tobytes()
+
+                def loop(k):
+                    step[k].native_steps_per_s(data[: 20 * dim * 4])  # warm-up
+                    got[k] = step[k].native_steps_per_s(data)
+                threads = [threading.Thread(target=loop, args=(k,)) for k in range(2)]
+                for t in threads:
+                    t.start()
+                for t in threads:
+                    t.join()
+                rates[name].append(sum(got))
+                close()
+                continue
             for a in actions[:20]:
                 step(a)  # warm-up: the renderer's first frames
             n, t0 = 0, time.perf_counter()
@@ -119,6 +144,8 @@ def main():
     out["room_over_native"] = ratio("room", "native")
     for n in VECTOR_SIZES:
         out[f"vector_{n}_over_env"] = ratio(f"vector_{n}", "env")
+    out["native_2_over_env"] = ratio("native_2", "env")
+    out["vector_2_over_native_2"] = ratio("vector_2", "native_2")
     if args.rust_json:
         with open(args.rust_json) as f:
             out["rust_env_steps_per_s"] = json.load(f)["env_steps_per_s_cpu"]
@@ -133,6 +160,8 @@ def main():
         print(f"{'actor bench (Rust)':<24} {out['rust_env_steps_per_s']:>10.0f} {out['env_over_rust']:>8.2f}  (PlayroomEnv over it)")
     for n in VECTOR_SIZES:
         print(f"{f'PlayroomVectorEnv, {n}':<24} {out[f'vector_{n}_steps_per_s']:>10.0f} {out[f'vector_{n}_over_env']:>8.2f}  (of one PlayroomEnv)")
+    print(f"{'2 rooms, 2 native loops':<24} {out['native_2_steps_per_s']:>10.0f} {out['native_2_over_env']:>8.2f}  (of one PlayroomEnv:"
+          f" the host's ceiling for 2 rooms; the vector env gets {out['vector_2_over_native_2']:.2f} of it)")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)

@@ -278,7 +278,7 @@ def main():
         lines += ["## Renderer: lavapipe against GL on the same rasteriser (16 actors, cpu profile)", "",
                   "Four pipeline runs, alternated vulkan, gl, gl, vulkan; each figure the mean of its backend's two runs.", "",
                   "| renderer | updates/s | efficiency | actor step alone (ms) | actor CPU per env step in the run / alone |", "|---|---|---|---|---|"]
-        for b, label in [("vulkan", "lavapipe (`vulkan`, the default)"), ("gl", "GL (`gl`)")]:
+        for b, label in [("vulkan", "lavapipe (`vulkan`)"), ("gl", "GL (`gl`, the cpu profile's)")]:
             lines.append(f"| {label} | {r(b, 'updates_per_s')} | {r(b, 'efficiency')} | {r(b, 'step_ms')} | {r(b, 'step_in_run_ratio')}× |")
         lines += ["", f"GL / lavapipe, updates/s: **{fmt(out['renderer_gl_vs_vulkan_updates_per_s_16'])}×** (`renderer_gl_vs_vulkan_updates_per_s_16`).", ""]
     if out.get("gym_env_steps_per_s") is not None:
@@ -290,6 +290,8 @@ def main():
                   f"| the Rust playroom (`actor bench`, same section) | {fmt(out.get('gym_rust_env_steps_per_s'))} | `PlayroomEnv` {fmt(out.get('gym_env_over_rust'))}× it |"]
         for n in (1, 2, 4, 8):
             lines.append(f"| `PlayroomVectorEnv`, {n} rooms | {fmt(out.get(f'gym_vector_{n}_steps_per_s'))} | {fmt(out.get(f'gym_vector_{n}_over_env'))}× one `PlayroomEnv` |")
+        lines.append(f"| 2 rooms, each in a native loop of its own thread (the host's ceiling for 2 rooms) | {fmt(out.get('gym_native_2_steps_per_s'))} "
+                     f"| {fmt(out.get('gym_native_2_over_env'))}× one `PlayroomEnv`; the 2-room vector env {fmt(out.get('gym_vector_2_over_native_2'))}× it |")
         lines.append("")
     lines += ["## Memory (16 actors)", ""]
     for k in ["actor_rss_mb", "actor_pss_mb", "learner_rss_mb", "learner_pss_mb", "shm_mb_16"]:

@@ -229,22 +229,33 @@ pub struct Rooms {
     over: Vec<bool>,
 }
 
+/// How long a thread of [`Rooms`] spins before it parks: about one step of the cpu profile
+/// (0.15 ms) and longer than the Python between two steps of the vector env, so a worker is still
+/// awake when the next step is posted and the caller when the worker's share is done; a parked
+/// thread costs a wake-up of its core.
+const DEFAULT_SPIN_US: u64 = 200;
+
 fn broken(b: Broken) -> PyErr {
     PyRuntimeError::new_err(format!("room {}: its step panicked; close these rooms", b.0))
 }
 
 #[pymethods]
 impl Rooms {
-    /// `n` playrooms of one profile; room i's first scene is drawn from `seeds[i]`.
+    /// `n` playrooms of one profile; room i's first scene is drawn from `seeds[i]`. With more
+    /// than one core, the caller's thread and one worker per other core each step a share of them;
+    /// a waiting thread spins up to `spin_us` microseconds before it parks (0: parks at once).
     #[new]
-    #[pyo3(signature = (config, seeds, overrides = Vec::new()))]
-    fn new(config: &str, seeds: Vec<u64>, overrides: Vec<String>) -> PyResult<Rooms> {
+    #[pyo3(signature = (config, seeds, overrides = Vec::new(), spin_us = DEFAULT_SPIN_US))]
+    fn new(py: Python<'_>, config: &str, seeds: Vec<u64>, overrides: Vec<String>, spin_us: u64) -> PyResult<Rooms> {
         if seeds.is_empty() {
             return Err(PyValueError::new_err("at least one room (one seed)"));
         }
         let config = load_config(config, overrides)?;
-        let rooms = seeds.iter().map(|&s| new_playroom(&config, s)).collect::<PyResult<Vec<_>>>()?;
-        Ok(Rooms { over: vec![false; rooms.len()], config, pool: Some(Pool::new(rooms)) })
+        let (playroom, n) = (config.playroom.clone(), seeds.len());
+        let build =
+            move |i: usize| Playroom::new(&playroom, seeds[i], None).map_err(|e| format!("cannot build the playroom: {}", chain(&e)));
+        let pool = py.detach(|| Pool::new(n, std::time::Duration::from_micros(spin_us), build)).map_err(PyRuntimeError::new_err)?;
+        Ok(Rooms { over: vec![false; pool.len()], config, pool: Some(pool) })
     }
 
     /// Room `i` starts a new scene: the first drawn from `seed`, or its next one.
@@ -265,8 +276,16 @@ impl Rooms {
     }
 
     /// Step every room whose mask entry is true with its row of `actions` (n x action_dim f32,
-    /// little-endian bytes). Returns the masked actions (bytes, same layout) and which scenes ended.
-    fn step(&mut self, py: Python<'_>, actions: &[u8], mask: Vec<bool>) -> PyResult<(Vec<u8>, Vec<bool>)> {
+    /// little-endian bytes). Returns, in one call since a vector env needs all of it every step:
+    /// the masked actions (bytes, same layout), which scenes ended, and then what `frames` and
+    /// `summary` return.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &[u8],
+        mask: Vec<bool>,
+    ) -> PyResult<(Vec<u8>, Vec<bool>, Bound<'py, PyBytes>, Vec<u8>, Vec<u8>, Vec<u8>)> {
         let (n, dim) = (self.live()?.len(), action_dim(&self.config));
         if actions.len() != n * dim * 4 || mask.len() != n {
             return Err(PyValueError::new_err(format!("actions must be {n} x {dim} float32 and the mask {n} booleans")));
@@ -278,7 +297,7 @@ impl Rooms {
                 return Err(PyRuntimeError::new_err(format!("room {i}: its scene is over: reset it before stepping it again")));
             }
         }
-        let pool = self.live()?;
+        let pool = self.pool.as_mut().ok_or_else(|| PyRuntimeError::new_err("these rooms are closed"))?;
         let results = py.detach(|| pool.step(rows, mask)).map_err(broken)?;
         let mut masked = vec![0u8; n * dim * 4];
         let mut ended = vec![false; n];
@@ -291,17 +310,22 @@ impl Rooms {
                 self.over[i] = r.scene_over;
             }
         }
-        Ok((masked, ended))
+        let frames = self.frames(py)?;
+        let (in_view, actionable, distance) = self.summary()?;
+        Ok((masked, ended, frames, in_view, actionable, distance))
     }
 
     /// Every room's frame, n x height x width x 3 bytes.
     fn frames<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         let pool = self.live()?;
-        let mut all = Vec::new();
-        for i in 0..pool.len() {
-            all.extend_from_slice(pool.room(i).map_err(broken)?.frame());
-        }
-        Ok(PyBytes::new(py, &all))
+        let (h, w) = image_shape(&self.config);
+        let size = h * w * 3;
+        PyBytes::new_with(py, pool.len() * size, |all| {
+            for (i, frame) in all.chunks_exact_mut(size).enumerate() {
+                frame.copy_from_slice(pool.room(i).map_err(broken)?.frame());
+            }
+            Ok(())
+        })
     }
 
     /// What the vector env's `info` holds of every room, without the JSON of `truths`: n_in_view

@@ -17,6 +17,7 @@ import playroom
 
 ROOT = Path(__file__).resolve().parents[3]
 SMOKE = str(ROOT / "configs" / "smoke.toml")
+CPU = str(ROOT / "configs" / "cpu.toml")
 # Short scenes, so a test sees several ends.
 SHORT = {"playroom.scene_length_min": 8, "playroom.scene_length_max": 9}
 
@@ -290,12 +291,15 @@ def test_the_native_baseline_steps_the_room_it_is_given_and_refuses_a_partial_ro
     room.step([0.0] * room.action_dim)  # still usable: the scene goes on
 
 
-def test_the_vector_env_steps_every_room_as_a_single_env_would():
+# On cpu the single env draws with GL (the profile's backend) and the vector env's rooms with
+# lavapipe, which they need to run in parallel: the frames must still be the same bytes.
+@pytest.mark.parametrize("config", [SMOKE, CPU])
+def test_the_vector_env_steps_every_room_as_a_single_env_would(config):
     # More rooms than cores, so each thread's share holds several rooms; every room its own seed.
     seeds = [11, 12, 13, 14, 15]
     n = len(seeds)
-    envs = playroom.PlayroomVectorEnv(n, config=SMOKE)
-    singles = [playroom.PlayroomEnv(SMOKE) for _ in seeds]
+    envs = playroom.PlayroomVectorEnv(n, config=config)
+    singles = [playroom.PlayroomEnv(config) for _ in seeds]
     obs, _ = envs.reset(seed=seeds)
     for i, (env, seed) in enumerate(zip(singles, seeds)):
         assert np.array_equal(obs[i], env.reset(seed=seed)[0]), f"room {i}'s first frame"

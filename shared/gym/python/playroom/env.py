@@ -15,6 +15,7 @@ our actors step (`shared/room`), through the native module `playroom._room`.
 """
 
 import json
+import os
 from pathlib import Path
 
 import gymnasium as gym
@@ -124,17 +125,28 @@ class PlayroomEnv(gym.Env):
 class PlayroomVectorEnv(VectorEnv):
     """`num_envs` playrooms stepped together on Rust threads outside the GIL. Autoreset: next step
     (Gymnasium's default): the step after a scene's end resets that room, returns its first frame
-    with reward 0 and ignores its action."""
+    with reward 0 and ignores its action. With more than one core the rooms are split into one
+    share per core, each stepped by a thread of its own, and drawn with lavapipe (Vulkan) unless
+    `overrides` names `playroom.render_backend`. `spin_us`: how long such a thread spins before it
+    parks (the module's default, about one step, unless given; 0 parks at once, which suits a
+    machine busy with other work)."""
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs, config="configs/cpu.toml", overrides=None, render_mode="rgb_array", reward=None):
+    def __init__(self, num_envs, config="configs/cpu.toml", overrides=None, render_mode="rgb_array", reward=None, spin_us=None):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self._play_reward = _check_reward(reward)
         self.num_envs = num_envs
         self.render_mode = render_mode
-        self._rooms = _room.Rooms(config_path(config), list(range(num_envs)), overrides_list(overrides))
+        spin = {} if spin_us is None else {"spin_us": int(spin_us)}
+        overrides = overrides_list(overrides)
+        if num_envs > 1 and len(os.sched_getaffinity(0)) > 1 and not any(o.startswith("playroom.render_backend") for o in overrides):
+            # Rooms on threads of one process draw in parallel with lavapipe only: GL contexts of
+            # one process share llvmpipe's rasteriser lock (2 rooms ran slower than 1). The frames
+            # are the same bytes either way.
+            overrides.append('playroom.render_backend="vulkan"')
+        self._rooms = _room.Rooms(config_path(config), list(range(num_envs)), overrides, **spin)
         h, w = self._rooms.image_shape
         self._shape = (h, w, 3)
         self._dim = self._rooms.action_dim
@@ -144,11 +156,10 @@ class PlayroomVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._autoreset = np.zeros(num_envs, bool)
 
-    def _obs(self):
-        return np.frombuffer(self._rooms.frames(), np.uint8).reshape((self.num_envs, *self._shape)).copy()
+    def _obs(self, frames):
+        return np.frombuffer(frames, np.uint8).reshape((self.num_envs, *self._shape)).copy()
 
-    def _infos(self, masked):
-        in_view, actionable, distance = self._rooms.summary()
+    def _infos(self, masked, in_view, actionable, distance):
         n_actionable = np.frombuffer(actionable, "<u4").astype(np.int64)
         return {
             "play": n_actionable >= 1,
@@ -174,7 +185,8 @@ class PlayroomVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             self._rooms.reset(i, s)
         self._autoreset[:] = False
-        return self._obs(), self._infos(np.zeros((self.num_envs, self._dim), np.float32))
+        masked = np.zeros((self.num_envs, self._dim), np.float32)
+        return self._obs(self._rooms.frames()), self._infos(masked, *self._rooms.summary())
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float32)
@@ -182,19 +194,20 @@ class PlayroomVectorEnv(VectorEnv):
             raise ValueError(f"actions shape {a.shape}, expected ({self.num_envs}, {self._dim})")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite")
-        for i in np.flatnonzero(self._autoreset):
-            self._rooms.reset(int(i), None)
+        if self._autoreset.any():
+            for i in np.flatnonzero(self._autoreset):
+                self._rooms.reset(int(i), None)
         stepped = ~self._autoreset
-        masked, ended = self._rooms.step(np.ascontiguousarray(a, "<f4").tobytes(), stepped.tolist())
+        masked, ended, frames, *summary = self._rooms.step(np.ascontiguousarray(a, "<f4").tobytes(), stepped.tolist())
         masked = np.frombuffer(masked, "<f4").reshape(self.num_envs, self._dim).copy()
-        infos = self._infos(masked)
+        infos = self._infos(masked, *summary)
         truncations = np.array(ended) & stepped
         rewards = (infos["play"] & stepped).astype(np.float64) if self._play_reward else np.zeros(self.num_envs)
         self._autoreset = truncations.copy()
-        return self._obs(), rewards, np.zeros(self.num_envs, bool), truncations, infos
+        return self._obs(frames), rewards, np.zeros(self.num_envs, bool), truncations, infos
 
     def render(self):
-        return self._obs() if self.render_mode == "rgb_array" else None
+        return self._obs(self._rooms.frames()) if self.render_mode == "rgb_array" else None
 
     def close_extras(self, **kwargs):
         self._rooms.close()
