@@ -7,4 +7,4 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 [ "$(id -u)" = 0 ] || { echo "netns_test.sh: run as root (sudo scripts/netns_test.sh)" >&2; exit 2; }
 scripts/setup.sh --quiet --no-python
 source scripts/env.sh
-cargo test --release -p playroom-tests --test integration network -- --nocapture
+cargo test --release -p playroom-tests --test integration network -- --include-ignored --nocapture

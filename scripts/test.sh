@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Run the whole test suite: set up what is missing (scripts/setup.sh), check the format
 # (cargo fmt), then test every crate of the workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
-# the Python module's tests (pytest, shared/gym/tests). Set-up here includes headless Chromium, in
-# which a test opens the live page.
+# the tests that need root when run as root, then the Python module's tests (pytest,
+# shared/gym/tests). Set-up here includes headless Chromium, in which a test opens the live page.
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config` (then the
 # Python tests are left out: run them with `.venv/bin/python -m pytest shared/gym/tests`).
 # The last line sums every test binary's result ("N passed, M failed"), since cargo's own last
@@ -28,6 +28,12 @@ if [ "$#" = 0 ]; then
   fi
 fi
 cargo test --release --workspace "$@" 2>&1 | tee "$log" || status=$?
+if [ "$#" = 0 ] && [ "$(id -u)" = 0 ]; then
+  # The tests marked #[ignore = "needs root: ..."] (network namespaces, private mounts); as root
+  # they run here, elsewhere `sudo scripts/netns_test.sh` runs the multi-host one.
+  echo "==> cargo test --release -p playroom-tests -- --ignored (root)"
+  cargo test --release -p playroom-tests --test integration -- --ignored 2>&1 | tee -a "$log" || status=$?
+fi
 if [ "$#" = 0 ]; then
   echo "==> pytest shared/gym/tests"
   .venv/bin/python -m pytest -q -p no:cacheprovider shared/gym/tests 2>&1 | tee -a "$log" || status=$?

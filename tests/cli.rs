@@ -200,13 +200,10 @@ fn an_unreadable_file_is_named_with_its_cause_once() {
 /// A set-up short of disk refuses before the step, naming what it needs and what is free, and
 /// leaves no half-made venv (a full disk used to end pip half-way with only its own OSError).
 #[test]
+#[ignore = "needs root: unshare --mount (scripts/test.sh runs it when root)"]
 fn set_up_without_room_for_the_venv_says_so_before_starting_it() {
-    if !std::process::Command::new("unshare").args(["--mount", "true"]).status().is_ok_and(|s| s.success()) {
-        return missing_prerequisite(
-            "set_up_without_room_for_the_venv_says_so_before_starting_it",
-            "unshare --mount (root) mounts the small disk",
-        );
-    }
+    let private_mounts = std::process::Command::new("unshare").args(["--mount", "true"]).status().is_ok_and(|s| s.success());
+    assert!(private_mounts, "unshare --mount failed: this test needs root to mount its small disk");
     let dir = tempfile::tempdir().unwrap();
     let small = dir.path().display().to_string();
     let setup = root().join("scripts/setup.sh").display().to_string();

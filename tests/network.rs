@@ -130,12 +130,10 @@ fn joined(run: &Path, actor: u64) -> usize {
 }
 
 #[test]
+#[ignore = "needs root: scripts/netns_test.sh (scripts/test.sh runs it when root)"]
 fn two_actor_hosts_train_a_learner_host_through_zenoh_and_survive_a_killed_actor_and_bridge() {
     if let Some(why) = namespaces_unavailable() {
-        return missing_prerequisite(
-            "two_actor_hosts_train_a_learner_host_through_zenoh",
-            &format!("{why}; run scripts/netns_test.sh as root"),
-        );
+        panic!("{why}; run scripts/netns_test.sh as root");
     }
     let _serial = serial();
     let tag = format!("{}", std::process::id() % 10_000);
@@ -383,9 +381,7 @@ fn slice_arrives(from: &protocol::Config, to: &protocol::Config, within: Duratio
 #[test]
 fn a_slice_crosses_a_tls_link_with_a_password_and_a_wrong_password_gets_nothing_through() {
     let dir = tempfile::tempdir().unwrap();
-    if make_certs(dir.path()).is_none() {
-        return missing_prerequisite("a_slice_crosses_a_tls_link", "the openssl CLI is missing or failed; install openssl");
-    }
+    assert!(make_certs(dir.path()).is_some(), "the openssl CLI is missing or failed (scripts/setup.sh installs it)");
     let _serial = serial();
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let endpoint = format!("tls/127.0.0.1:{port}");

@@ -26,14 +26,6 @@ pub fn smoke_config() -> PathBuf {
     root().join("configs/smoke.toml")
 }
 
-/// A test whose prerequisite (root, a CLI tool) is missing says so and returns — except in CI
-/// (`CI` set, as `.ci/run` does), where scripts/setup.sh installs every prerequisite and a missing
-/// one is a failure, so that "N passed" there counts only tests that ran.
-pub fn missing_prerequisite(test: &str, why: &str) {
-    assert!(std::env::var_os("CI").is_none(), "{test} cannot run: {why}");
-    eprintln!("SKIPPED {test}: {why}");
-}
-
 /// Tests that start processes on iceoryx2 run one at a time: they inspect /dev/shm and process
 /// trees, which parallel runs would confuse.
 pub fn serial() -> MutexGuard<'static, ()> {
