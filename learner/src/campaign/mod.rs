@@ -3,12 +3,14 @@
 //!
 //! ```text
 //! load and check the plan (every run's config resolves)
-//! make the held-out datasets if they are missing (they are regenerated from their seed)
+//! make the held-out datasets if they are missing (they are regenerated from their seed), and
+//!     the probe's own if the plan names them
 //! for each run, in plan order:
 //!     if it takes C from a twin: `learner calibrate` the twin once, train with its proposed C
 //!     if it continues an earlier run: start from that run's final checkpoint and rows
 //!     while it is short of its updates: `learner launch` it (resuming from its checkpoint)
-//!     once trained: probe the final encoder, export its weights, keep only the newest checkpoint,
+//!     once trained: probe the final encoder (on the plan's probe sets, if it names them), export
+//!         its weights, keep only the newest checkpoint,
 //!         record a video of the agent and its Figure 5 view
 //!     rebuild the campaign's report
 //! ```
@@ -65,6 +67,9 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
     // Before any training: without them a run trains without live validation, and its curves
     // cannot be made afterwards (only the newest checkpoint is kept).
     steps.datasets(&plan.plan.config, &plan.plan.set)?;
+    if !plan.plan.probe_sets().is_empty() {
+        steps.datasets(&plan.plan.config, &plan.plan.probe_sets())?;
+    }
     let mut failed: Vec<String> = Vec::new();
     if !args.skip_eval {
         // Runs evaluated before videos existed get theirs first (seconds each), so the report links
@@ -133,7 +138,7 @@ pub fn campaign(args: &CampaignArgs) -> Result<()> {
                 return stopped(&states(), &failed);
             }
             println!("==> evaluating {} at {} updates", run.name, state.done);
-            if let Err(e) = steps.evaluate(&dir) {
+            if let Err(e) = steps.evaluate(&dir, &plan.plan.probe_sets()) {
                 if steps.should_stop() {
                     return stopped(&states(), &failed);
                 }
@@ -305,10 +310,15 @@ impl Steps {
     }
 
     /// Probe the final encoder (probe.json records the checkpoint) and export its weights.
-    fn evaluate(&self, dir: &Path) -> Result<()> {
+    fn evaluate(&self, dir: &Path, probe_sets: &[String]) -> Result<()> {
         for step in ["probe", "export"] {
             let mut cmd = Command::new(&self.exe);
             cmd.arg(step).arg("--run-dir").arg(dir);
+            if step == "probe" {
+                for set in probe_sets {
+                    cmd.arg("--set").arg(set);
+                }
+            }
             self.wait(spawn(cmd).with_context(|| format!("starting `learner {step}`"))?, step)?;
             if self.should_stop() {
                 bail!("interrupted during `learner {step}`; run the campaign again to redo it");

@@ -49,6 +49,12 @@ pub struct Plan {
     /// Overrides applied to every run, before the run's own.
     #[serde(default)]
     pub set: Vec<String>,
+    /// Where `learner probe` reads its transfer sets, if not from each run's own
+    /// `evaluation.dataset_dir`: the profile's one-object sets for runs trained with two objects,
+    /// say, as the paper's "2 object training" row tests them on the one-object tasks. Made from
+    /// the profile alone (without `set`) when missing, so they are the profile's own sets.
+    #[serde(default)]
+    pub probe_dataset_dir: Option<String>,
     #[serde(rename = "run", default)]
     pub runs: Vec<RunPlan>,
 }
@@ -218,6 +224,9 @@ impl LoadedPlan {
                     }));
                 }
             }
+            if let Err(source) = Config::load(&plan.config, &[plan.sets_for(run), plan.probe_sets()].concat()) {
+                return Err(PlanError::Config { path: path.into(), run: run.name.clone(), source });
+            }
             configs.push(config);
         }
         Ok(LoadedPlan { path: path.into(), plan, configs })
@@ -249,6 +258,12 @@ impl Plan {
         sets.extend(self.set.iter().cloned());
         sets.extend(self.own_sets(run));
         sets
+    }
+
+    /// What `learner probe` is given on top of a run's config: the probe's sets, if the plan names
+    /// them.
+    pub fn probe_sets(&self) -> Vec<String> {
+        self.probe_dataset_dir.iter().map(|d| format!("evaluation.dataset_dir={}", toml_string(d))).collect()
     }
 
     /// The run's own overrides, after those of the runs it continues (oldest first).
@@ -294,6 +309,16 @@ mod tests {
         assert_eq!((b.model.variant.name(), b.training.seed, b.training.max_updates, b.policy.beta), ("ID-RP", 0, Some(30), 2.0));
         assert_ne!(a.transport.service_prefix, b.transport.service_prefix, "each run has services of its own");
         assert_eq!(plan.run_dir(&plan.plan.runs[1]), dir.path().join("campaign/ID-RP-s0"));
+    }
+
+    #[test]
+    fn a_plan_may_probe_every_run_on_sets_of_its_own() {
+        let (_dir, path) = write_plan(&format!("set = [\"playroom.n_objects=2\"]\nprobe_dataset_dir = \"data/one-object\"\n{RUN}"));
+        let plan = LoadedPlan::load(&path).unwrap();
+        assert_eq!(plan.plan.probe_sets(), vec!["evaluation.dataset_dir=\"data/one-object\"".to_string()]);
+        assert_eq!(plan.configs[0].playroom.n_objects, 2, "the runs train with the plan's set");
+        let (_dir, path) = write_plan(RUN);
+        assert!(LoadedPlan::load(&path).unwrap().plan.probe_sets().is_empty(), "without it, each run's own sets");
     }
 
     #[test]
