@@ -15,7 +15,8 @@ TARGETS = [
     ("learner_idle_share_16", "learner idle for want of data, 16 actors", "<=", 0.10, "share"),
     ("policy_lag_p99_16", "policy lag p99, 16 actors", "<=", 2, "versions"),
     ("pipeline_efficiency_16", "updates/s, 16 actors / what the cores could do with the parts timed inside the run", ">=", 0.9, "ratio"),
-    ("gym_env_over_native", "one PlayroomEnv / the Rust playroom in a native loop, same frames, cpu", ">=", 0.9, "ratio"),
+    ("gym_env_over_rust", "one PlayroomEnv / the Rust playroom's own rate (actor bench, env_steps_per_s_cpu)", ">=", 0.9, "ratio"),
+    ("gym_env_over_native_gl", "one PlayroomEnv / the Rust playroom in a native loop with GL, same frames, cpu", ">=", 0.9, "ratio"),
     ("gym_vector_2_over_env", "PlayroomVectorEnv, 2 rooms / one PlayroomEnv, two cores", ">=", 1.8, "x"),
     ("gym_vector_4_over_env", "PlayroomVectorEnv, 4 rooms / one PlayroomEnv, two cores", ">=", 1.8, "x"),
 ]
@@ -284,13 +285,16 @@ def main():
     if out.get("gym_env_steps_per_s") is not None:
         lines += ["## The Python environments (cpu profile, one process)", "",
                   "| what | steps/s | ratio |", "|---|---|---|",
-                  f"| the Rust playroom in a native loop (`Room.native_steps_per_s`) | {fmt(out.get('gym_native_steps_per_s'))} | 1 |",
-                  f"| the playroom stepped from Python (`playroom._room.Room`) | {fmt(out['gym_room_steps_per_s'])} | {fmt(out.get('gym_room_over_native'))}× the native loop |",
-                  f"| `PlayroomEnv` | {fmt(out['gym_env_steps_per_s'])} | {fmt(out.get('gym_env_over_native'))}× the native loop |",
+                  f"| the Rust playroom in a native loop (`Room.native_steps_per_s`), lavapipe | {fmt(out.get('gym_native_steps_per_s'))} | 1 |",
+                  f"| the same, GL (the profile's renderer) | {fmt(out.get('gym_native_gl_steps_per_s'))} | |",
+                  f"| the playroom stepped from Python (`playroom._room.Room`), lavapipe | {fmt(out['gym_room_steps_per_s'])} | {fmt(out.get('gym_room_over_native'))}× the native loop |",
+                  f"| `PlayroomEnv` (a worker process, GL; the default) | {fmt(out['gym_env_steps_per_s'])} | {fmt(out.get('gym_env_over_native_gl'))}× the GL native loop |",
+                  f"| `PlayroomEnv(workers=\"threads\")` (this process, lavapipe) | {fmt(out.get('gym_env_threads_steps_per_s'))} | {fmt(out.get('gym_env_threads_over_native'))}× the native loop |",
                   f"| the Rust playroom (`actor bench`, same section) | {fmt(out.get('gym_rust_env_steps_per_s'))} | `PlayroomEnv` {fmt(out.get('gym_env_over_rust'))}× it |"]
         for n in (1, 2, 4, 8):
             lines.append(f"| `PlayroomVectorEnv`, {n} rooms | {fmt(out.get(f'gym_vector_{n}_steps_per_s'))} | {fmt(out.get(f'gym_vector_{n}_over_env'))}× one `PlayroomEnv` |")
-        lines.append(f"| 2 rooms, each in a native loop of its own thread (the host's ceiling for 2 rooms) | {fmt(out.get('gym_native_2_steps_per_s'))} "
+        lines.append(f"| `PlayroomVectorEnv`, 2 rooms on worker threads | {fmt(out.get('gym_vector_2_threads_steps_per_s'))} | {fmt(out.get('gym_vector_2_threads_over_env'))}× one `PlayroomEnv` |")
+        lines.append(f"| 2 rooms, each in a native loop of its own thread (the host's ceiling for 2 rooms on threads) | {fmt(out.get('gym_native_2_steps_per_s'))} "
                      f"| {fmt(out.get('gym_native_2_over_env'))}× one `PlayroomEnv`; the 2-room vector env {fmt(out.get('gym_vector_2_over_native_2'))}× it |")
         lines.append("")
     lines += ["## Memory (16 actors)", ""]

@@ -1,6 +1,6 @@
-//! `playroom._room`: the playroom of `shared/room` for Python. One [`Room`] is one playroom, the
-//! one our actors step; [`Rooms`] steps many of them at once on long-lived threads (`pool`),
-//! outside the GIL. The Gymnasium classes around them are Python (`python/playroom/env.py`); this
+//! `playroom._room`: the playroom of `shared/room` for Python. One [`Room`] is one playroom in
+//! this process, the one our actors step; [`Rooms`] steps many of them at once outside the GIL, on
+//! long-lived threads or in worker processes (`pool`, `process`; [`serve`] is a worker's loop). The Gymnasium classes around them are Python (`python/playroom/env.py`); this
 //! module only moves frames, actions and ground truth across, with the checks an actor makes.
 //!
 //! An action is refused (ValueError, nothing stepped) if it has the wrong length or a non-finite
@@ -15,7 +15,8 @@ use pyo3::types::{PyBytes, PyDict, PyList};
 use room::playroom::Playroom;
 
 mod pool;
-use pool::{Broken, Pool};
+mod process;
+use pool::{Pool, PoolError, Spread};
 
 /// The resolved config of `path` with `overrides` (`section.key=value`), refused with the message
 /// our command-line tools print for the same mistake.
@@ -34,6 +35,18 @@ fn chain(e: &dyn std::error::Error) -> String {
     s
 }
 
+/// The config of a room drawn in this (the user's) process: lavapipe unless `overrides` name a
+/// backend. Mesa's GL driver loads its LLVM into the process with global symbols, and torch's
+/// triton, loaded after it (`import triton`, or an optimizer's first step), then crashes in LLVM's
+/// option registry; lavapipe's LLVM stays private. The frames are the same bytes. A worker process
+/// of `Rooms(..., processes=True)` imports no torch and draws with the profile's backend.
+fn in_process(mut config: Config, overrides: &[String]) -> Config {
+    if !overrides.iter().any(|o| o.split('=').next().map(str::trim) == Some("playroom.render_backend")) {
+        config.playroom.render_backend = protocol::config::RenderBackend::Vulkan;
+    }
+    config
+}
+
 fn new_playroom(config: &Config, seed: u64) -> PyResult<Playroom> {
     Playroom::new(&config.playroom, seed, None).map_err(|e| PyRuntimeError::new_err(format!("cannot build the playroom: {}", chain(&e))))
 }
@@ -50,7 +63,7 @@ fn image_shape(config: &Config) -> (usize, usize) {
 
 /// `bytes` as rows of `dim` little-endian f32, or None if it is not a whole number of rows.
 fn rows_of(bytes: &[u8], dim: usize) -> Option<Vec<Vec<f32>>> {
-    (dim > 0 && bytes.len() % (dim * 4) == 0).then(|| {
+    (dim > 0 && bytes.len().is_multiple_of(dim * 4)).then(|| {
         bytes.chunks_exact(dim * 4).map(|r| r.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()).collect()
     })
 }
@@ -64,6 +77,34 @@ fn check_action(action: &[f32], dim: usize) -> Result<(), String> {
         return Err(format!("action[{i}] is {}: actions must be finite", action[i]));
     }
     Ok(())
+}
+
+/// A ground truth as the env's `info` dict (keys in `playroom.env`), built here rather than through
+/// JSON since a Gymnasium loop reads it every step.
+fn info_dict<'py>(py: Python<'py>, t: &protocol::GroundTruth) -> PyResult<Bound<'py, PyDict>> {
+    let info = PyDict::new(py);
+    info.set_item("play", t.is_play_state())?;
+    info.set_item("n_objects", t.n_objects)?;
+    info.set_item("n_in_view", t.n_in_view)?;
+    info.set_item("n_actionable", t.n_actionable)?;
+    info.set_item("mean_distance", t.mean_distance)?;
+    info.set_item("agent_position", (t.agent_position[0], t.agent_position[1]))?;
+    info.set_item("agent_yaw", t.agent_yaw)?;
+    let objects = PyList::empty(py);
+    for o in &t.objects[..t.n_objects as usize] {
+        let d = PyDict::new(py);
+        d.set_item("shape", protocol::SHAPE_NAMES[o.shape_id as usize])?;
+        d.set_item("shape_id", o.shape_id)?;
+        d.set_item("in_view", o.in_view != 0)?;
+        d.set_item("actionable", o.actionable != 0)?;
+        d.set_item("distance", o.distance)?;
+        d.set_item("centroid", (o.centroid[0], o.centroid[1]))?;
+        d.set_item("visible_pixels", o.visible_pixels)?;
+        d.set_item("position", (o.position[0], o.position[1], o.position[2]))?;
+        objects.append(d)?;
+    }
+    info.set_item("objects", objects)?;
+    Ok(info)
 }
 
 /// One playroom.
@@ -87,7 +128,7 @@ impl Room {
     #[new]
     #[pyo3(signature = (config, overrides = Vec::new(), seed = 0))]
     fn new(config: &str, overrides: Vec<String>, seed: u64) -> PyResult<Room> {
-        let config = load_config(config, overrides)?;
+        let config = in_process(load_config(config, overrides.clone())?, &overrides);
         let playroom = new_playroom(&config, seed)?;
         Ok(Room { config, playroom: Some(playroom), over: false })
     }
@@ -127,33 +168,10 @@ impl Room {
         Ok(PyBytes::new(py, playroom.frame()))
     }
 
-    /// The current frame's ground truth as the env's `info` dict (keys in `playroom.env`), built
-    /// here rather than through JSON since a Gymnasium loop reads it every step.
+    /// The current frame's ground truth as the env's `info` dict (keys in `playroom.env`).
     fn info<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let t = *self.live()?.ground_truth();
-        let info = PyDict::new(py);
-        info.set_item("play", t.is_play_state())?;
-        info.set_item("n_objects", t.n_objects)?;
-        info.set_item("n_in_view", t.n_in_view)?;
-        info.set_item("n_actionable", t.n_actionable)?;
-        info.set_item("mean_distance", t.mean_distance)?;
-        info.set_item("agent_position", (t.agent_position[0], t.agent_position[1]))?;
-        info.set_item("agent_yaw", t.agent_yaw)?;
-        let objects = PyList::empty(py);
-        for o in &t.objects[..t.n_objects as usize] {
-            let d = PyDict::new(py);
-            d.set_item("shape", protocol::SHAPE_NAMES[o.shape_id as usize])?;
-            d.set_item("shape_id", o.shape_id)?;
-            d.set_item("in_view", o.in_view != 0)?;
-            d.set_item("actionable", o.actionable != 0)?;
-            d.set_item("distance", o.distance)?;
-            d.set_item("centroid", (o.centroid[0], o.centroid[1]))?;
-            d.set_item("visible_pixels", o.visible_pixels)?;
-            d.set_item("position", (o.position[0], o.position[1], o.position[2]))?;
-            objects.append(d)?;
-        }
-        info.set_item("objects", objects)?;
-        Ok(info)
+        info_dict(py, &t)
     }
 
     /// Steps per second of the playroom stepping `actions` (n x action_dim f32, little-endian
@@ -235,42 +253,52 @@ pub struct Rooms {
 /// thread costs a wake-up of its core.
 const DEFAULT_SPIN_US: u64 = 200;
 
-fn broken(b: Broken) -> PyErr {
-    PyRuntimeError::new_err(format!("room {}: its step panicked; close these rooms", b.0))
+fn broken(e: PoolError) -> PyErr {
+    match e {
+        PoolError::Broken(i) => PyRuntimeError::new_err(format!("room {i}: its step panicked; close these rooms")),
+        PoolError::Worker(why) => PyRuntimeError::new_err(format!("{why}; close these rooms")),
+    }
 }
 
 #[pymethods]
 impl Rooms {
     /// `n` playrooms of one profile; room i's first scene is drawn from `seeds[i]`. With more
-    /// than one core, the caller's thread and one worker per other core each step a share of them;
-    /// a waiting thread spins up to `spin_us` microseconds before it parks (0: parks at once).
+    /// than one core, the caller's thread and one worker per other core each step a share of them:
+    /// a thread of this process, or with `processes` a worker process of its own (started with
+    /// this interpreter). A waiting thread spins up to `spin_us` microseconds before it parks
+    /// (0: parks at once).
     #[new]
-    #[pyo3(signature = (config, seeds, overrides = Vec::new(), spin_us = DEFAULT_SPIN_US))]
-    fn new(py: Python<'_>, config: &str, seeds: Vec<u64>, overrides: Vec<String>, spin_us: u64) -> PyResult<Rooms> {
+    #[pyo3(signature = (config, seeds, overrides = Vec::new(), spin_us = DEFAULT_SPIN_US, processes = false))]
+    fn new(py: Python<'_>, config: &str, seeds: Vec<u64>, overrides: Vec<String>, spin_us: u64, processes: bool) -> PyResult<Rooms> {
         if seeds.is_empty() {
             return Err(PyValueError::new_err("at least one room (one seed)"));
         }
-        let config = load_config(config, overrides)?;
-        let (playroom, n) = (config.playroom.clone(), seeds.len());
-        let build =
-            move |i: usize| Playroom::new(&playroom, seeds[i], None).map_err(|e| format!("cannot build the playroom: {}", chain(&e)));
-        let pool = py.detach(|| Pool::new(n, std::time::Duration::from_micros(spin_us), build)).map_err(PyRuntimeError::new_err)?;
-        Ok(Rooms { over: vec![false; pool.len()], config, pool: Some(pool) })
+        let mut resolved = load_config(config, overrides.clone())?;
+        if !processes {
+            resolved = in_process(resolved, &overrides);
+        }
+        let spread = if processes {
+            let python: String = py.import("sys")?.getattr("executable")?.extract()?;
+            Spread::Processes { python, config: config.to_string(), overrides }
+        } else {
+            Spread::Threads
+        };
+        let spin = std::time::Duration::from_micros(spin_us);
+        let pool = py.detach(|| Pool::new(&resolved, &seeds, spin, spread)).map_err(|e| match e {
+            PoolError::Worker(why) => PyRuntimeError::new_err(why),
+            other => broken(other),
+        })?;
+        Ok(Rooms { over: vec![false; pool.len()], config: resolved, pool: Some(pool) })
     }
 
     /// Room `i` starts a new scene: the first drawn from `seed`, or its next one.
     #[pyo3(signature = (i, seed = None))]
-    fn reset(&mut self, i: usize, seed: Option<u64>) -> PyResult<()> {
-        let pool = self.live()?;
+    fn reset(&mut self, py: Python<'_>, i: usize, seed: Option<u64>) -> PyResult<()> {
+        let pool = self.pool.as_mut().ok_or_else(|| PyRuntimeError::new_err("these rooms are closed"))?;
         if i >= pool.len() {
             return Err(PyValueError::new_err(format!("no room {i}")));
         }
-        let mut room = pool.room(i).map_err(broken)?;
-        match seed {
-            Some(seed) => room.reseed(seed),
-            None => room.reset(),
-        }
-        drop(room);
+        py.detach(|| pool.reset(i, seed)).map_err(broken)?;
         self.over[i] = false;
         Ok(())
     }
@@ -294,7 +322,7 @@ impl Rooms {
         for (i, row) in rows.iter().enumerate().filter(|(i, _)| mask[*i]) {
             check_action(row, dim).map_err(|e| PyValueError::new_err(format!("room {i}: {e}")))?;
             if self.over[i] {
-                return Err(PyRuntimeError::new_err(format!("room {i}: its scene is over: reset it before stepping it again")));
+                return Err(PyRuntimeError::new_err(format!("room {i}: its scene is over: call reset() before stepping it again")));
             }
         }
         let pool = self.pool.as_mut().ok_or_else(|| PyRuntimeError::new_err("these rooms are closed"))?;
@@ -322,7 +350,7 @@ impl Rooms {
         let size = h * w * 3;
         PyBytes::new_with(py, pool.len() * size, |all| {
             for (i, frame) in all.chunks_exact_mut(size).enumerate() {
-                frame.copy_from_slice(pool.room(i).map_err(broken)?.frame());
+                pool.frame_into(i, frame).map_err(broken)?;
             }
             Ok(())
         })
@@ -334,8 +362,7 @@ impl Rooms {
         let pool = self.live()?;
         let (mut in_view, mut actionable, mut distance) = (Vec::new(), Vec::new(), Vec::new());
         for i in 0..pool.len() {
-            let room = pool.room(i).map_err(broken)?;
-            let t = room.ground_truth();
+            let t = pool.truth(i).map_err(broken)?;
             in_view.extend_from_slice(&t.n_in_view.to_le_bytes());
             actionable.extend_from_slice(&t.n_actionable.to_le_bytes());
             distance.extend_from_slice(&t.mean_distance.to_le_bytes());
@@ -343,10 +370,19 @@ impl Rooms {
         Ok((in_view, actionable, distance))
     }
 
+    /// Room `i`'s ground truth as the env's `info` dict.
+    fn info<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        let pool = self.live()?;
+        if i >= pool.len() {
+            return Err(PyValueError::new_err(format!("no room {i}")));
+        }
+        info_dict(py, &pool.truth(i).map_err(broken)?)
+    }
+
     /// Every room's ground truth, as one JSON list.
     fn truths(&self) -> PyResult<String> {
         let pool = self.live()?;
-        let all = (0..pool.len()).map(|i| Ok(*pool.room(i).map_err(broken)?.ground_truth())).collect::<PyResult<Vec<_>>>()?;
+        let all = (0..pool.len()).map(|i| pool.truth(i).map_err(broken)).collect::<PyResult<Vec<_>>>()?;
         Ok(serde_json::to_string(&all).expect("ground truth serialises"))
     }
 
@@ -372,10 +408,20 @@ impl Rooms {
     }
 }
 
+/// A worker process of `Rooms(..., processes=True)`: serve the rooms of `seeds` through the
+/// shared file at `region` until its parent stops it or exits. Not for direct use.
+#[pyfunction]
+fn serve(py: Python<'_>, region: &str, config: &str, overrides: Vec<String>, seeds: Vec<u64>, spin_us: u64) -> PyResult<()> {
+    let config = load_config(config, overrides)?;
+    let spin = std::time::Duration::from_micros(spin_us);
+    py.detach(|| process::serve(Path::new(region), &config, &seeds, spin)).map_err(PyRuntimeError::new_err)
+}
+
 #[pymodule]
 fn _room(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Room>()?;
     m.add_class::<Rooms>()?;
+    m.add_function(wrap_pyfunction!(serve, m)?)?;
     m.add("SHAPE_NAMES", protocol::SHAPE_NAMES.to_vec())?;
     Ok(())
 }

@@ -1,25 +1,50 @@
-//! Playrooms stepped in parallel by threads that live as long as the rooms do.
+//! Playrooms stepped in parallel, by threads or worker processes that live as long as the rooms.
 //!
+//! The rooms are split into one share per core, each stepped by a long-lived worker woken once
+//! per step: with `Spread::Threads` the caller's thread steps share 0 and a thread of this process
+//! each other share (its rooms built on that thread); with `Spread::Processes` every share is a
+//! worker process of its own (`process.rs`), so the caller's process loads no renderer at all.
 //! Starting a thread per room per step cost more than the step on a loaded two-core machine (the
-//! vector env ran slower than one env), so the rooms are split into one share per core: the
-//! caller's thread steps share 0 and one long-lived worker per other share steps its own, built
-//! on that worker's thread.
+//! vector env ran slower than one env).
 //!
 //! A step takes about 0.15 ms, the same order as waking a parked thread on a virtual machine, so
-//! each side spins up to `spin` before it parks on a condvar: a worker waiting for the next step
-//! (the caller is in Python meanwhile), and the caller waiting for the workers' shares. On an idle
-//! two-core host two rooms stepped 1.2-1.9x more steps a second with a spin of 200 us than with
-//! none (notes/performance.md, "The Python vector env"). The threads do not survive a `fork()`: a
-//! child process builds its own rooms (as Gymnasium's async vector env does with its workers).
+//! each side spins up to `spin` before it parks: a worker waiting for the next step (the caller
+//! is in Python meanwhile), and the caller waiting for the workers' shares. On an idle two-core
+//! host two rooms on threads stepped 1.25-2.6x more steps a second with a spin of 200 us than with
+//! none, and in worker processes 1.1-1.7x (notes/performance.md, "The renderer and the Python
+//! environments"). Threads do not survive a `fork()`: a child process builds its own rooms (as
+//! Gymnasium's async vector env does).
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::channel;
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use protocol::{Config, GroundTruth};
 use room::playroom::{PhysicsStep, Playroom};
+
+use crate::process::{self, Layout, ProcessShare};
+
+/// Where the shares run.
+pub enum Spread {
+    Threads,
+    /// Worker processes started with `python`, building their rooms from `config` + `overrides`.
+    Processes {
+        python: String,
+        config: String,
+        overrides: Vec<String>,
+    },
+}
+
+#[derive(Debug)]
+pub enum PoolError {
+    /// A room whose step panicked; its state is unknown, so it is not stepped or read again.
+    Broken(usize),
+    /// A worker process died or could not start.
+    Worker(String),
+}
 
 /// One step's actions (a row per room) and which rooms take one.
 struct Job {
@@ -63,7 +88,7 @@ impl Signal {
     }
 }
 
-/// What the caller and one worker share.
+/// What the caller and one worker thread share.
 struct Share {
     job: Mutex<Option<Job>>,
     posted: Signal,
@@ -79,17 +104,22 @@ struct Worker {
 
 type Room = Arc<Mutex<Playroom>>;
 
-/// A room whose step panicked; its state is unknown, so it is not stepped or read again.
-#[derive(Debug)]
-pub struct Broken(pub usize);
+/// Where room i lives.
+enum Place {
+    /// In this process: the caller's share or a worker thread's.
+    Here(Room),
+    /// Slot `slot` of worker process `share`.
+    Away { share: usize, slot: usize },
+}
 
 pub struct Pool {
-    rooms: Vec<Room>,
+    places: Vec<Place>,
     /// Room i is in share i % shares; share 0 is the caller's.
     shares: usize,
     workers: Vec<Worker>,
+    processes: Vec<ProcessShare>,
     spin: Duration,
-    /// Steps posted so far: a worker's `finished` count reaches it when its share is done.
+    /// Steps posted to the worker threads so far.
     steps: u64,
 }
 
@@ -105,82 +135,109 @@ fn step_one(room: &Mutex<Playroom>, row: &[f32]) -> Option<PhysicsStep> {
     .flatten()
 }
 
+fn build(config: &Config, seed: u64) -> Result<Room, PoolError> {
+    let room = Playroom::new(&config.playroom, seed, None).map_err(|e| PoolError::Worker(format!("cannot build the playroom: {e}")))?;
+    Ok(Arc::new(Mutex::new(room)))
+}
+
 impl Pool {
-    /// `n` rooms, room i built by `build(i)`, split into min(n, cores) shares: share 0 built and
-    /// stepped on the caller's thread, each other share on a worker of its own. A waiting thread
-    /// spins up to `spin` before it parks.
-    pub fn new<F>(n: usize, spin: Duration, build: F) -> Result<Pool, String>
-    where
-        F: Fn(usize) -> Result<Playroom, String> + Send + Sync + 'static,
-    {
+    /// One room per seed, split into min(rooms, cores) shares; a waiting thread spins up to
+    /// `spin` before it parks.
+    pub fn new(config: &Config, seeds: &[u64], spin: Duration, spread: Spread) -> Result<Pool, PoolError> {
+        let n = seeds.len();
         let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
         let shares = n.clamp(1, cores);
-        let build = Arc::new(build);
-        let (built, arrivals) = channel::<Result<Vec<(usize, Room)>, String>>();
-        let workers: Vec<Worker> = (1..shares)
-            .map(|k| {
-                let share = Arc::new(Share {
-                    job: Mutex::new(None),
-                    posted: Signal::new(),
-                    results: Mutex::new(Vec::new()),
-                    finished: Signal::new(),
-                    stop: AtomicBool::new(false),
-                });
-                let (theirs, build, built) = (share.clone(), build.clone(), built.clone());
-                let thread = std::thread::Builder::new()
-                    .name(format!("playroom-share-{k}"))
-                    .spawn(move || {
-                        let mine: Result<Vec<(usize, Room)>, String> =
-                            (k..n).step_by(shares).map(|i| build(i).map(|r| (i, Arc::new(Mutex::new(r))))).collect();
-                        let ok = mine.as_ref().ok().cloned();
-                        let _ = built.send(mine);
-                        if let Some(mine) = ok {
-                            work(&mine, &theirs, spin);
-                        }
-                    })
-                    .expect("a worker thread starts");
-                Worker { share, thread: Some(thread) }
-            })
-            .collect();
-        drop(built);
-        let mut pool = Pool { rooms: Vec::new(), shares, workers, spin, steps: 0 };
-        let mut slots: Vec<Option<Room>> = (0..n).map(|_| None).collect();
-        for i in (0..n).step_by(shares) {
-            slots[i] = Some(Arc::new(Mutex::new(build(i)?)));
-        }
-        for _ in 1..shares {
-            // A worker that panicked while building drops its sender without a word.
-            let mine = arrivals.recv().unwrap_or_else(|_| Err("a room's builder panicked".into()))?;
-            for (i, room) in mine {
-                slots[i] = Some(room);
+        let mut pool = Pool { places: Vec::new(), shares, workers: Vec::new(), processes: Vec::new(), spin, steps: 0 };
+        let mut places: Vec<Option<Place>> = (0..n).map(|_| None).collect();
+        match spread {
+            Spread::Threads => {
+                let (built, arrivals) = channel::<Result<Vec<(usize, Room)>, PoolError>>();
+                for k in 1..shares {
+                    let share = Arc::new(Share {
+                        job: Mutex::new(None),
+                        posted: Signal::new(),
+                        results: Mutex::new(Vec::new()),
+                        finished: Signal::new(),
+                        stop: AtomicBool::new(false),
+                    });
+                    let (theirs, built, config, seeds) = (share.clone(), built.clone(), config.clone(), seeds.to_vec());
+                    let thread = std::thread::Builder::new()
+                        .name(format!("playroom-share-{k}"))
+                        .spawn(move || {
+                            let mine: Result<Vec<(usize, Room)>, PoolError> =
+                                (k..seeds.len()).step_by(shares).map(|i| build(&config, seeds[i]).map(|r| (i, r))).collect();
+                            let ok = mine.as_ref().ok().cloned();
+                            let _ = built.send(mine);
+                            if let Some(mine) = ok {
+                                work(&mine, &theirs, spin);
+                            }
+                        })
+                        .expect("a worker thread starts");
+                    pool.workers.push(Worker { share, thread: Some(thread) });
+                }
+                drop(built);
+                for _ in 1..shares {
+                    // A worker that panicked while building drops its sender without a word.
+                    let mine = arrivals.recv().unwrap_or_else(|_| Err(PoolError::Worker("a room's builder panicked".into())))?;
+                    for (i, room) in mine {
+                        places[i] = Some(Place::Here(room));
+                    }
+                }
+            }
+            Spread::Processes { python, config: path, overrides } => {
+                let dim = protocol::wire::ActionLayout::new(config.playroom.n_objects).dim();
+                let frame = config.playroom.image_height as usize * config.playroom.image_width as usize * 3;
+                for k in 0..shares {
+                    let mine: Vec<u64> = (k..n).step_by(shares).map(|i| seeds[i]).collect();
+                    let layout = Layout { rooms: mine.len(), dim, frame };
+                    let share = ProcessShare::spawn(&python, &path, &overrides, &mine, layout, spin).map_err(PoolError::Worker)?;
+                    for (slot, i) in (k..n).step_by(shares).enumerate() {
+                        places[i] = Some(Place::Away { share: pool.processes.len(), slot });
+                    }
+                    pool.processes.push(share);
+                }
             }
         }
-        pool.rooms = slots.into_iter().map(|r| r.expect("every share built its rooms")).collect();
+        for i in (0..n).step_by(shares) {
+            if places[i].is_none() {
+                places[i] = Some(Place::Here(build(config, seeds[i])?));
+            }
+        }
+        pool.places = places.into_iter().map(|p| p.expect("every share built its rooms")).collect();
         Ok(pool)
     }
 
     pub fn len(&self) -> usize {
-        self.rooms.len()
-    }
-
-    /// Room `i`, for reading or resetting between steps.
-    pub fn room(&self, i: usize) -> Result<MutexGuard<'_, Playroom>, Broken> {
-        self.rooms[i].lock().map_err(|_| Broken(i))
+        self.places.len()
     }
 
     /// Step every room whose `mask` entry is true with its row of `rows`; the others give None.
     /// A broken room is reported only once every share has finished this step, so no worker is
     /// still stepping a room when the caller gets control back (and may reset it).
-    pub fn step(&mut self, rows: Vec<Vec<f32>>, mask: Vec<bool>) -> Result<Vec<Option<PhysicsStep>>, Broken> {
-        let mut results: Vec<Option<PhysicsStep>> = (0..self.rooms.len()).map(|_| None).collect();
+    pub fn step(&mut self, rows: Vec<Vec<f32>>, mask: Vec<bool>) -> Result<Vec<Option<PhysicsStep>>, PoolError> {
+        let mut results: Vec<Option<PhysicsStep>> = (0..self.places.len()).map(|_| None).collect();
         let (rows, mask) = (Arc::new(rows), Arc::new(mask));
-        self.steps += 1;
-        for w in &self.workers {
-            *w.share.job.lock().unwrap_or_else(|e| e.into_inner()) = Some(Job { rows: rows.clone(), mask: mask.clone() });
-            w.share.posted.raise();
+        if !self.workers.is_empty() {
+            self.steps += 1;
+            for w in &self.workers {
+                *w.share.job.lock().unwrap_or_else(|e| e.into_inner()) = Some(Job { rows: rows.clone(), mask: mask.clone() });
+                w.share.posted.raise();
+            }
         }
-        for i in (0..self.rooms.len()).step_by(self.shares).filter(|i| mask[*i]) {
-            results[i] = step_one(&self.rooms[i], &rows[i]);
+        for (i, place) in self.places.iter().enumerate() {
+            if let Place::Away { share, slot } = place {
+                let (head, action, _, _) = self.processes[*share].parts_mut(*slot);
+                head.command = if mask[i] { process::STEP } else { process::NOTHING };
+                action.copy_from_slice(&rows[i]);
+            }
+        }
+        for p in &mut self.processes {
+            p.post();
+        }
+        for i in (0..self.places.len()).step_by(self.shares).filter(|i| mask[*i]) {
+            if let Place::Here(room) = &self.places[i] {
+                results[i] = step_one(room, &rows[i]);
+            }
         }
         let never = AtomicBool::new(false);
         for w in &self.workers {
@@ -189,14 +246,74 @@ impl Pool {
                 results[i] = r;
             }
         }
+        for p in &mut self.processes {
+            p.wait(self.spin).map_err(PoolError::Worker)?;
+        }
+        for (i, place) in self.places.iter().enumerate() {
+            if let (Place::Away { share, slot }, true) = (place, mask[i]) {
+                let (head, masked, _) = self.processes[*share].view(*slot);
+                if head.broken == 0 {
+                    results[i] = Some(PhysicsStep { masked_action: masked.to_vec(), scene_over: head.ended != 0 });
+                }
+            }
+        }
         match mask.iter().zip(&results).position(|(&stepped, r)| stepped && r.is_none()) {
-            Some(i) => Err(Broken(i)),
+            Some(i) => Err(PoolError::Broken(i)),
             None => Ok(results),
         }
     }
+
+    /// Room `i` starts a new scene: the first drawn from `seed`, or its next one.
+    pub fn reset(&mut self, i: usize, seed: Option<u64>) -> Result<(), PoolError> {
+        match self.places[i] {
+            Place::Here(ref room) => {
+                let mut room = room.lock().map_err(|_| PoolError::Broken(i))?;
+                match seed {
+                    Some(seed) => room.reseed(seed),
+                    None => room.reset(),
+                }
+            }
+            Place::Away { share, slot } => {
+                let p = &mut self.processes[share];
+                for k in 0..p.rooms() {
+                    p.parts_mut(k).0.command = process::NOTHING;
+                }
+                let head = p.parts_mut(slot).0;
+                head.command = if seed.is_some() { process::RESEED } else { process::RESET };
+                let seed = seed.unwrap_or(0);
+                head.seed = [seed as u32, (seed >> 32) as u32];
+                p.post();
+                p.wait(self.spin).map_err(PoolError::Worker)?;
+                if p.view(slot).0.broken != 0 {
+                    return Err(PoolError::Broken(i));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Room `i`'s ground truth of its current frame.
+    pub fn truth(&self, i: usize) -> Result<GroundTruth, PoolError> {
+        match self.places[i] {
+            Place::Here(ref room) => Ok(*room.lock().map_err(|_| PoolError::Broken(i))?.ground_truth()),
+            Place::Away { share, slot } => {
+                let head = self.processes[share].view(slot).0;
+                if head.broken != 0 { Err(PoolError::Broken(i)) } else { Ok(head.truth) }
+            }
+        }
+    }
+
+    /// Room `i`'s current frame into `out` (height x width x 3 bytes).
+    pub fn frame_into(&self, i: usize, out: &mut [u8]) -> Result<(), PoolError> {
+        match self.places[i] {
+            Place::Here(ref room) => out.copy_from_slice(room.lock().map_err(|_| PoolError::Broken(i))?.frame()),
+            Place::Away { share, slot } => out.copy_from_slice(self.processes[share].view(slot).2),
+        }
+        Ok(())
+    }
 }
 
-/// A worker's loop: wait for a step's job, step its rooms, hand back their results.
+/// A worker thread's loop: wait for a step's job, step its rooms, hand back their results.
 fn work(mine: &[(usize, Room)], share: &Share, spin: Duration) {
     let mut seen = 0;
     loop {

@@ -2,6 +2,8 @@
 determinism, the vector env's autoreset, equality with the Rust actor's playroom, bad input."""
 
 import json
+import os
+import signal
 import struct
 import subprocess
 import sys
@@ -58,6 +60,9 @@ def test_make_and_make_vec_build_the_registered_envs():
 def test_the_same_seed_and_actions_give_the_same_frames_bit_for_bit():
     env = playroom.PlayroomEnv(SMOKE)
     a, ta = rollout(env, seed=7, steps=30)
+    inline = playroom.PlayroomEnv(SMOKE, workers="threads")
+    assert np.array_equal(rollout(inline, seed=7, steps=30)[0], a), "a room in this process draws the worker's frames"
+    inline.close()
     rollout(env, seed=8, steps=10)
     b, tb = rollout(env, seed=7, steps=30)
     assert np.array_equal(a, b)
@@ -147,8 +152,9 @@ def test_frames_and_play_states_equal_the_rust_actors(tmp_path):
     env.close()
 
 
-def test_the_vector_env_resets_a_room_on_the_step_after_its_scene_ended():
-    envs = playroom.PlayroomVectorEnv(2, config=SMOKE, overrides=SHORT)
+@pytest.mark.parametrize("workers", playroom.env.WORKERS)
+def test_the_vector_env_resets_a_room_on_the_step_after_its_scene_ended(workers):
+    envs = playroom.PlayroomVectorEnv(2, config=SMOKE, overrides=SHORT, workers=workers)
     obs, _ = envs.reset(seed=3)
     single = playroom.PlayroomEnv(SMOKE, overrides=SHORT)
     first, _ = single.reset(seed=3)
@@ -291,14 +297,15 @@ def test_the_native_baseline_steps_the_room_it_is_given_and_refuses_a_partial_ro
     room.step([0.0] * room.action_dim)  # still usable: the scene goes on
 
 
-# On cpu the single env draws with GL (the profile's backend) and the vector env's rooms with
-# lavapipe, which they need to run in parallel: the frames must still be the same bytes.
+# On cpu the single env draws with GL (the profile's backend) and a vector env's rooms on threads
+# with lavapipe, which they need to run in parallel: the frames must still be the same bytes.
 @pytest.mark.parametrize("config", [SMOKE, CPU])
-def test_the_vector_env_steps_every_room_as_a_single_env_would(config):
-    # More rooms than cores, so each thread's share holds several rooms; every room its own seed.
+@pytest.mark.parametrize("workers", playroom.env.WORKERS)
+def test_the_vector_env_steps_every_room_as_a_single_env_would(config, workers):
+    # More rooms than cores, so each worker's share holds several rooms; every room its own seed.
     seeds = [11, 12, 13, 14, 15]
     n = len(seeds)
-    envs = playroom.PlayroomVectorEnv(n, config=config)
+    envs = playroom.PlayroomVectorEnv(n, config=config, workers=workers)
     singles = [playroom.PlayroomEnv(config) for _ in seeds]
     obs, _ = envs.reset(seed=seeds)
     for i, (env, seed) in enumerate(zip(singles, seeds)):
@@ -319,3 +326,50 @@ def test_the_vector_env_steps_every_room_as_a_single_env_would(config):
     envs.close()
     for env in singles:
         env.close()
+
+
+def worker_processes():
+    """This process's children (the vector env's worker processes)."""
+    kids = set()
+    for task in Path("/proc/self/task").iterdir():
+        kids.update(int(p) for p in (task / "children").read_text().split())
+    return kids
+
+
+def test_a_dead_worker_process_is_a_clear_error_and_close_leaves_nothing_behind():
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one core: the vector env starts no worker")
+    before, others = set(os.listdir("/dev/shm")), worker_processes()
+    envs = playroom.PlayroomVectorEnv(2, config=SMOKE)
+    envs.reset(seed=1)
+    workers = worker_processes() - others
+    assert len(workers) == 2, "one worker process per core"
+    assert set(os.listdir("/dev/shm")) == before, "the shared files are unlinked once both sides map them"
+    os.kill(min(workers), signal.SIGKILL)
+    with pytest.raises(RuntimeError, match="room worker process exited"):
+        envs.step(np.zeros((2, 8), np.float32))
+    envs.close()
+    assert not worker_processes() & workers
+    envs = playroom.PlayroomVectorEnv(2, config=SMOKE)
+    envs.reset(seed=1)
+    workers = worker_processes() - others
+    envs.close()
+    assert not worker_processes() & workers, "close stops the workers"
+
+
+
+def test_torch_and_its_triton_load_beside_the_rooms():
+    # Mesa's GL driver in this process would make torch's triton crash when it loads (a segfault in
+    # LLVM's option registry, on `import triton` or an optimizer's first step): rooms in the
+    # user's process draw with lavapipe, the vector env's worker processes with the profile's GL.
+    code = f"""
+import torch, playroom
+env = playroom.PlayroomEnv({CPU!r}); env.reset(seed=0)
+envs = playroom.PlayroomVectorEnv(2, config={CPU!r}); envs.reset(seed=0)
+threads = playroom.PlayroomVectorEnv(2, config={CPU!r}, workers="threads"); threads.reset(seed=0)
+m = torch.nn.Linear(3, 3); opt = torch.optim.Adam(m.parameters()); m(torch.ones(3)).sum().backward(); opt.step()
+import triton
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), f"exit {out.returncode}: {out.stderr[-2000:]}"

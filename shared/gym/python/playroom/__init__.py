@@ -4,7 +4,7 @@ Intrinsically-Motivated, Self-Aware Agents* (NeurIPS 2018), as Gymnasium environ
     import gymnasium as gym
     import playroom  # registers Playroom-v0
     env = gym.make("Playroom-v0")                        # configs/cpu.toml: 64x64 frames, one object
-    envs = gym.make_vec("Playroom-v0", num_envs=8)       # stepped on Rust threads outside the GIL
+    envs = gym.make_vec("Playroom-v0", num_envs=8)       # stepped by worker processes, outside the GIL
 
 `playroom.env` documents the observation, action, reward, `info` and the checks on actions.
 """

@@ -68,16 +68,26 @@ def _check_reward(reward):
     return reward == "play"
 
 
+WORKERS = ("processes", "threads")
+
+
 class PlayroomEnv(gym.Env):
-    """One playroom (module docs)."""
+    """One playroom (module docs). `workers="processes"` (the default) steps it in a worker process
+    of its own, started with this interpreter, drawing with the profile's renderer (GL on cpu);
+    `"threads"` in this process, drawing with lavapipe unless `overrides` names
+    `playroom.render_backend`: Mesa's GL driver in the user's process would crash torch's triton
+    when it loads later (`playroom._room`'s `in_process` says why). The frames are the same bytes;
+    the worker process steps more rooms a second (bench/report.md)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, config="configs/cpu.toml", overrides=None, render_mode="rgb_array", reward=None):
+    def __init__(self, config="configs/cpu.toml", overrides=None, render_mode="rgb_array", reward=None, workers="processes"):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        if workers not in WORKERS:
+            raise ValueError(f"workers must be one of {WORKERS}, got {workers!r}")
         self._play_reward = _check_reward(reward)
-        self._room = _room.Room(config_path(config), overrides_list(overrides), 0)
+        self._room = _room.Rooms(config_path(config), [0], overrides_list(overrides), processes=workers == "processes")
         self.render_mode = render_mode
         h, w = self._room.image_shape
         self._shape = (h, w, 3)
@@ -86,22 +96,23 @@ class PlayroomEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (self._dim,), np.float32)
         self._seeded = False
 
-    def _obs(self):
-        return np.frombuffer(self._room.frame(), np.uint8).reshape(self._shape).copy()
+    def _obs(self, frames=None):
+        frames = self._room.frames() if frames is None else frames
+        return np.frombuffer(frames, np.uint8).reshape(self._shape).copy()
 
     def reset(self, *, seed=None, options=None):
         if isinstance(seed, np.integer):
             seed = int(seed)
         super().reset(seed=seed)
         if seed is not None:
-            self._room.reset(int(seed) % 2**64)
+            self._room.reset(0, int(seed) % 2**64)
         elif not self._seeded:
             # No seed ever: the scenes follow the env's own random generator (seeded by Gymnasium).
-            self._room.reset(int(self.np_random.integers(2**63)))
+            self._room.reset(0, int(self.np_random.integers(2**63)))
         else:
-            self._room.reset(None)
+            self._room.reset(0, None)
         self._seeded = True
-        info = self._room.info()
+        info = self._room.info(0)
         info["masked_action"] = np.zeros(self._dim, np.float32)
         return self._obs(), info
 
@@ -109,11 +120,11 @@ class PlayroomEnv(gym.Env):
         a = np.asarray(action, dtype=np.float32)
         if a.shape != (self._dim,):
             raise ValueError(f"action shape {a.shape}, expected ({self._dim},)")
-        masked, over = self._room.step(a.tolist())
-        info = self._room.info()  # the ground truth, as the module docs list it
-        info["masked_action"] = np.asarray(masked, np.float32)
+        masked, ended, frames, *_ = self._room.step(np.ascontiguousarray(a, "<f4").tobytes(), [True])
+        info = self._room.info(0)  # the ground truth, as the module docs list it
+        info["masked_action"] = np.frombuffer(masked, "<f4").copy()
         reward = float(info["play"]) if self._play_reward else 0.0
-        return self._obs(), reward, False, over, info
+        return self._obs(frames), reward, False, bool(ended[0]), info
 
     def render(self):
         return self._obs() if self.render_mode == "rgb_array" else None
@@ -123,30 +134,32 @@ class PlayroomEnv(gym.Env):
 
 
 class PlayroomVectorEnv(VectorEnv):
-    """`num_envs` playrooms stepped together on Rust threads outside the GIL. Autoreset: next step
-    (Gymnasium's default): the step after a scene's end resets that room, returns its first frame
-    with reward 0 and ignores its action. With more than one core the rooms are split into one
-    share per core, each stepped by a thread of its own, and drawn with lavapipe (Vulkan) unless
-    `overrides` names `playroom.render_backend`. `spin_us`: how long such a thread spins before it
-    parks (the module's default, about one step, unless given; 0 parks at once, which suits a
-    machine busy with other work)."""
+    """`num_envs` playrooms stepped together, outside the GIL. Autoreset: next step (Gymnasium's
+    default): the step after a scene's end resets that room, returns its first frame with reward
+    0 and ignores its action.
+
+    The rooms are split into one share per core, each stepped by a worker: `workers="processes"`
+    (the default), a process of its own started with this interpreter, exchanging actions and
+    frames through shared memory and drawing with the profile's renderer (GL on cpu), so this
+    process loads no renderer; `"threads"`, the calling thread and a thread per other core of this
+    process, drawing with lavapipe as `PlayroomEnv` does. Processes step more rooms a second on a
+    CPU (bench/report.md); threads start faster and need no /dev/shm. The frames are the same bytes
+    either way. `spin_us`: how long a waiting side spins before it sleeps (the module's default,
+    about one step, unless given; 0 sleeps at once, which suits a machine busy with other work)."""
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs, config="configs/cpu.toml", overrides=None, render_mode="rgb_array", reward=None, spin_us=None):
+    def __init__(self, num_envs, config="configs/cpu.toml", overrides=None, render_mode="rgb_array", reward=None, spin_us=None,
+                 workers="processes"):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        if workers not in WORKERS:
+            raise ValueError(f"workers must be one of {WORKERS}, got {workers!r}")
         self._play_reward = _check_reward(reward)
         self.num_envs = num_envs
         self.render_mode = render_mode
         spin = {} if spin_us is None else {"spin_us": int(spin_us)}
-        overrides = overrides_list(overrides)
-        if num_envs > 1 and len(os.sched_getaffinity(0)) > 1 and not any(o.startswith("playroom.render_backend") for o in overrides):
-            # Rooms on threads of one process draw in parallel with lavapipe only: GL contexts of
-            # one process share llvmpipe's rasteriser lock (2 rooms ran slower than 1). The frames
-            # are the same bytes either way.
-            overrides.append('playroom.render_backend="vulkan"')
-        self._rooms = _room.Rooms(config_path(config), list(range(num_envs)), overrides, **spin)
+        self._rooms = _room.Rooms(config_path(config), list(range(num_envs)), overrides_list(overrides), processes=workers == "processes", **spin)
         h, w = self._rooms.image_shape
         self._shape = (h, w, 3)
         self._dim = self._rooms.action_dim
