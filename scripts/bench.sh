@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Benchmarks side by side (issue 8), each figure with its baseline measured in the same run:
+# Benchmarks side by side, each figure with its baseline measured in the same run:
 #   1. the playroom and the full actor step, stage by stage (cpu and paper profiles, one thread), and
 #      on the cpu profile that step on a last-level cache flushed every turn (--cold);
 #   2. transport: iceoryx2 against a Unix socket with bincode and one memcpy; weights to 16 actors;
@@ -93,7 +93,7 @@ memory_of() {
 
 # The parts of pipeline_efficiency_16 (one learner update, one actor step, cpu profile), measured
 # just before and just after the 16-actor run: this host's speed drifts by ±20% from one minute to
-# the next (notes/issues.md, session 15), and the actor and models sections run 10 minutes earlier.
+# the next (notes/performance.md), and the actor and models sections run 10 minutes earlier.
 pipeline_parts() {
   "$BIN/actor" bench --config configs/cpu.toml --steps 50 --actor-steps "$ACTOR_STEPS" \
     --json "$OUT/raw/pipeline_actor_$1.json" > /dev/null
@@ -143,8 +143,8 @@ fi
 
 # lavapipe draws every frame on its queue's submit thread (Mesa starts one for every queue), so
 # each env step hands the core to another thread; GL draws the same bytes on the calling thread
-# (notes/issues.md, sessions 18-19). Which the cpu profile uses is the owners' call: this is the
-# figure for it, two cycles per run, in an order that cancels a steady drift.
+# (notes/performance.md, "The renderer"). The cpu profile uses GL; this is the figure behind that
+# choice, two cycles per run, in an order that cancels a steady drift.
 if want renderer; then
   RENDERER_ARGS=(--cycles 2)
   if [ "$QUICK" = 1 ]; then RENDERER_ARGS=(--cycles 1 --window 8 --warm-up 10); fi

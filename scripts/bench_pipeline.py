@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""pipeline_efficiency_16 with its parts measured inside the run (issue 14, item 3).
+"""pipeline_efficiency_16 with its parts measured inside the run.
 
     python3 scripts/bench_pipeline.py --bin target/release --config configs/cpu.toml --out FILE.json
 
@@ -11,8 +11,7 @@ paused with SIGSTOP while one learner update (`bench_models --no-pytorch`) and o
 cores / (update s + steps per update x step s) from the parts timed just before and just after
 it; its efficiency is its updates/s over that ideal.
 
-Why: this host's speed drifts by 20-40% from one minute to the next (notes/issues.md, sessions 15
-and 16), so parts timed minutes before or after a run say little about the run. Interleaved at
+Why: this host's speed drifts by 20-40% from one minute to the next (notes/performance.md), so parts timed minutes before or after a run say little about the run. Interleaved at
 about 25 s, the window and its parts see the same host. The pause costs the run nothing it would
 notice: every credit timeout is 30 s and the pause is under 10 s, and the run's own caches are
 cold after it as they are after any context switch. Standard library only; writes one JSON object.

@@ -11,7 +11,7 @@ export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 # Transparent huge pages for the malloc heap (glibc >= 2.35). The kernel's THP mode here is
 # `madvise`, so without this the heap of every process (libtorch's tensors, lavapipe's frames) is
 # in 4 KiB pages, and 17 processes taking turns on two cores keep missing the TLB. Measured on
-# 2026-12-21 (notes/issues.md, session 12), four pairs alternated: a 16-actor launch's actors
+# 2026-12-21 (notes/performance.md), four pairs alternated: a 16-actor launch's actors
 # spent 0.91x the CPU per step (6.36 against 6.99 ms), one `actor bench` alone 0.95x.
 case "${GLIBC_TUNABLES:-}" in
   *glibc.malloc.hugetlb=*) ;;

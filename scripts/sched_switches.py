@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Who hands a core to whom in a running system, from a `perf sched` trace (issue 14, item 2).
+"""Who hands a core to whom in a running system, from a `perf sched` trace.
 
     perf sched record -a -o sched.data -- sleep 3      # while `learner launch` runs, after warm-up
     perf script -i sched.data -F comm,tid,pid,cpu,time,event,trace > sched.txt

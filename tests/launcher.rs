@@ -1,4 +1,4 @@
-//! The launcher as its user meets it when things go wrong (issue 13): killed outright, its actors
+//! The launcher as its user meets it when things go wrong: killed outright, its actors
 //! unable to start, an old run in the way — and the files it leaves, the user's only.
 
 use std::io::Read;

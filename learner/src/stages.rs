@@ -1,6 +1,6 @@
 //! Where a learner update's CPU goes: a stage timer that the loop in `learner.rs` laps between its
 //! stages, logged every [`LOG_EVERY`] updates, so a user sees what the learner does around
-//! `train_step` in the running system (issue 14: in-system updates cost more than the bench's).
+//! `train_step` in the running system (where an update costs more than in the bench: notes/performance.md).
 
 use protocol::sched::thread_cpu_seconds;
 

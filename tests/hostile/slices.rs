@@ -1,4 +1,4 @@
-//! Hostile slices on the `history` service (issue 13): finite but absurd values, counters that jump
+//! Hostile slices on the `history` service: finite but absurd values, counters that jump
 //! or wrap, a second publisher posing as a live actor, a flood from one actor id. Before, one slice
 //! of ±3.4e38 actions turned every weight NaN two updates later. Now each is refused and counted
 //! by reason (or, for the flood, dropped and counted), training numbers stay finite, the actors

@@ -1,4 +1,4 @@
-//! Bad blobs on the `weights` service (issue 13): a NaN blob of the right shapes, a truncated blob,
+//! Bad blobs on the `weights` service: a NaN blob of the right shapes, a truncated blob,
 //! random bytes. Before, these made actors exit or panic in the Boltzmann sampling; now every actor
 //! refuses each one, acts on with the weights it has, and the run goes on.
 

@@ -6,7 +6,7 @@
 //!
 //! With `flush_every` = n it also flushes the last-level cache every n steps, outside the clock:
 //! what an actor in the running system finds after each turn, since between two of its turns the
-//! learner's update and the other actors' turns have run (issue 14, item 2).
+//! learner's update and the other actors' turns have run (notes/performance.md, "Benchmarks").
 
 use protocol::Config;
 use protocol::transport::Transport;

@@ -1,4 +1,4 @@
-//! Remote against local delivery (issue 7): a history slice from an actor's loaned sample to a
+//! Remote against local delivery: a history slice from an actor's loaned sample to a
 //! learner's readable view, (a) through iceoryx2 on one host, as the product uses it, and (b)
 //! through the bridges: actor host iceoryx2 → bridge → zenoh TCP over loopback → bridge → learner
 //! host iceoryx2. Both bridges run in this process with their own service prefixes, so the two

@@ -88,7 +88,7 @@ pub struct RunPlan {
     /// the campaign copies its final checkpoint, metrics and validation rows here and resumes, with
     /// its overrides and then this run's own. The earlier run stays at its target, and the
     /// continued one (the same seed again) stays out of the table (`table = false`), so the table
-    /// keeps comparing every agent at matched training (issue 15, item 5).
+    /// keeps comparing every agent at matched training.
     #[serde(default)]
     pub continues: Option<String>,
 }

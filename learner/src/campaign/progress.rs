@@ -78,7 +78,7 @@ const EVALUATION_MINUTES: f64 = 12.0;
 pub fn table(states: &[RunState]) -> String {
     let mut out = String::new();
     let rates: Vec<f64> = states.iter().filter_map(|s| s.rate).collect();
-    // Before any run has trained: the cpu profile's rate on this machine (notes/issues.md, issue 14).
+    // Before any run has trained: the cpu profile's rate on this machine (notes/performance.md).
     let rate = if rates.is_empty() { 5.8 } else { rates.iter().sum::<f64>() / rates.len() as f64 };
     let left_updates: u64 = states.iter().map(|s| s.target.saturating_sub(s.done)).sum();
     let left_evals = states.iter().filter(|s| !s.evaluated).count() as f64;

@@ -64,7 +64,7 @@ pub struct CalibrateArgs {
     pub tail: f64,
     /// Also split the losses by policy_version into windows of this many updates and print, per
     /// window, the share of ego-motion and of play losses above the run's `policy.loss_bins`: does
-    /// the high bin stay reachable as the world model learns (issue 15, item 6)? 0: off.
+    /// the high bin stay reachable as the world model learns? 0: off.
     #[arg(long, default_value_t = 0, value_name = "UPDATES")]
     pub windows: u64,
     /// Calibrate C for `policy.loss_scale = "batch_median"`: each loss over the median of the

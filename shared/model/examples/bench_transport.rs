@@ -1,4 +1,4 @@
-//! Transport benchmark (issue 8): how long a history slice (cpu and paper profiles) and the weight
+//! Transport benchmark: how long a history slice (cpu and paper profiles) and the weight
 //! blob take from existing in the sender's memory to a readable view in the receiver's, through
 //!   - iceoryx2, as the product uses it: loan a sample, fill it (`encode_into`), send; receive,
 //!     check the header, read the payload in place;
@@ -85,7 +85,8 @@ fn bench_config(name: &str, prefix: &str, window: u64) -> anyhow::Result<Config>
 }
 
 /// iceoryx2 as the actor publishes (`Transport::publish_slice`), or — `zeroed_loan`, the path
-/// before the profile of issue 8 — through a zero-initialised loan that is then overwritten.
+/// before slices were written once into uninitialised loans — through a zero-initialised loan
+/// that is then overwritten.
 fn iceoryx_slices(config: &Config, n: usize, zeroed_loan: bool) -> anyhow::Result<Figures> {
     let layout = SliceLayout::new(config);
     let slice = sample_slice(config);
@@ -276,7 +277,7 @@ fn bench(args: &Args) -> anyhow::Result<()> {
         let socket = socket_slices(&config, args.messages)?;
         let copy = memcpy(bytes, args.messages);
         row(&mut out, "iceoryx2 (loan, fill, send, receive, view)", "ipc", &format!("slice_{profile}"), ipc, bytes);
-        row(&mut out, "iceoryx2, zeroed loan (before issue 8)", "ipc_zeroed", &format!("slice_{profile}"), zeroed, bytes);
+        row(&mut out, "iceoryx2, zeroed loan (the old path)", "ipc_zeroed", &format!("slice_{profile}"), zeroed, bytes);
         row(&mut out, "Unix socket + bincode (copying baseline)", "socket", &format!("slice_{profile}"), socket, bytes);
         row(&mut out, "one memcpy (floor)", "memcpy", &format!("slice_{profile}"), copy, bytes);
         let (speedup, vs_memcpy) = (socket.p50_us / ipc.p50_us, ipc.p50_us / copy.p50_us);

@@ -134,7 +134,7 @@ impl Encoder {
     /// the order of the convolutions' sums does, within the PyTorch parity check's 1e-4. Measured
     /// on the cpu profile, one thread, old and new binaries alternated: a learner update at batch 32
     /// 157 → 109 ms (0.70×; the stock NCHW max-pool alone was a tenth of it), the early-fusion
-    /// window's loss 0.79× (notes/issues.md, issue 14, session 14). A multi-frame encoder given
+    /// window's loss 0.79× (notes/performance.md). A multi-frame encoder given
     /// single frames sees each as a still window (the frame k times).
     pub fn preprocess(&self, frames: &Tensor) -> Tensor {
         let size = frames.size();
@@ -166,8 +166,8 @@ impl Encoder {
     /// pool. That kernel is slow on channels-last input (the encode of one frame took 1.08× the
     /// all-contiguous time; its copies in and out were 11% of an actor step), so such a conv runs
     /// on the contiguous layout and oneDNN's convs on channels-last. Measured against the first
-    /// layer alone contiguous (session 14's rule), in one process alternated: the encode and the
-    /// world-model loss of one step 0.93–0.96× (notes/issues.md, issue 14, session 22).
+    /// layer alone contiguous (the rule before it), in one process alternated: the encode and the
+    /// world-model loss of one step 0.93–0.96× (notes/performance.md).
     fn takes_im2col(x: &Tensor) -> bool {
         x.size()[0] == 1 && x.numel() < 20_480
     }

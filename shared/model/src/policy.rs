@@ -90,7 +90,7 @@ impl Scored {
 /// candidates π ∝ exp(β σ) effectively chose among — exp of its entropy, K when σ is flat and 1
 /// when one candidate takes all. What drives behaviour is σ's spread over the candidates times β,
 /// not its level: a self-model that rates every action alike acts at random, however high it rates
-/// them (issue 15, item 6).
+/// them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Decision {
     pub sigma_chosen: f64,

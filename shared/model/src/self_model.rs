@@ -78,7 +78,7 @@ impl SelfModel {
         // Bias folded into each product (addmm) and activations in place: the same values as the
         // plain ops, but each [K,H] layer is written once instead of three times. In the running
         // system 16 actors' working sets share one L3, so every buffer not written is a miss saved
-        // (notes/issues.md, issue 14).
+        // (notes/performance.md).
         let mut h = feature_part.addmm(candidates, &w_a.tr()); // [K,H]
         let _ = h.relu_();
         let mut h = self.act1.bs.as_ref().expect("act1 has a bias").addmm(&h, &self.act1.ws.tr()); // [K,H]

@@ -140,7 +140,7 @@ pub fn copy_into(targets: &[(String, Tensor)], file: &WeightsFile, prefix: &str)
 /// without building a tensor per entry first. Entries whose names start with `ignore_prefix` (the
 /// optimiser's, in a trainer state) are skipped. `check_metadata` sees the header before anything
 /// is copied. At one load per update in each of 16 actors the tensor-by-tensor path cost 0.43 ms
-/// of every actor step in the running system (notes/issues.md, issue 14). The raw copy bypasses
+/// of every actor step in the running system (notes/performance.md). The raw copy bypasses
 /// autograd's version counter: only for parameters not in a live graph (acting copies, loading).
 pub fn load_into(
     targets: &[(String, Tensor)],

@@ -5,7 +5,7 @@
 //! before it is read — SIGCONT above all, which GNU `timeout` and job-control shells send right
 //! after a group's SIGINT. With 16 actors on two cores, the launcher's SIGTERM often arrives before
 //! that SIGCONT, so actors (and once the learner) saw only SIGCONT, trained on and were killed
-//! after the shutdown grace (session 5: 4 of 11 group interrupts). Here a termination request is a
+//! after the shutdown grace (4 of 11 group interrupts, measured). Here a termination request is a
 //! flag that nothing clears. The handlers chain to the ones they replace (signal-hook keeps the
 //! previous action), so iceoryx2 still sees every signal. (iceoryx2's set-up also catches SIGTSTP,
 //! so Ctrl-Z does not suspend these processes; that was so before.)

@@ -131,7 +131,7 @@ pub struct PlayroomConfig {
     /// 22.3 and 25.0 measured), so each frame hands the core to that thread and back, and among 16
     /// actors on two cores the core often goes to another actor instead (perf sched: 2.0 switches
     /// between processes per env step, 0.74 with `gl`; alternated 16-actor runs: `gl` 1.07-1.20x
-    /// the updates/s, bench.sh's renderer section; notes/issues.md, sessions 18-20). The
+    /// the updates/s, bench.sh's renderer section; notes/performance.md, "The renderer"). The
     /// frames are the same bytes (a test renders seeded scenes through both); `WGPU_BACKEND`
     /// overrides either. The default is Vulkan, a GPU's own driver where there is one (the paper
     /// profile); the cpu profile chooses `gl`, the faster of the two on a CPU.
@@ -243,14 +243,14 @@ pub struct PolicyConfig {
     /// one serial stage: at equal priority 16 actors share the cores with it thread by thread, it
     /// ran at 46% of a core, and whenever every actor then waited for credits a core stood idle
     /// (13% of the machine). With actors at nice 10 the learner runs when it has a batch and the
-    /// actors fill every other cycle: 3.63 -> 4.15 updates/s on 2 cores, same run (notes/issues.md,
-    /// issue 14). A machine with cores to spare loses nothing by it.
+    /// actors fill every other cycle: 3.63 -> 4.15 updates/s on 2 cores, same run
+    /// (notes/performance.md). A machine with cores to spare loses nothing by it.
     pub nice: i32,
     /// Time slice an actor asks the scheduler for, in ms (ours: 20; 0 keeps the kernel's default,
     /// 1.5 ms on 2 cores; kernels before 6.12 ignore it). One contribution is 3 steps of 4–5 ms:
     /// with the default slice each step was cut about twice and resumed with cold caches. Same
     /// command, A/B on an idle machine: 5.26, 5.50 -> 5.78, 5.83 updates/s (1.08x); 50 and 100 ms
-    /// gained nothing over 20 (notes/issues.md, issue 14). Only the calling thread's turns get
+    /// gained nothing over 20 (notes/performance.md). Only the calling thread's turns get
     /// longer; its share of the cores is still set by `nice`.
     pub slice_ms: u32,
 }
@@ -316,8 +316,8 @@ pub struct TrainingConfig {
     /// resuming a 100-ms update on caches an actor had refilled. Measured with
     /// `scripts/bench_pipeline.py` (parts timed inside the run, so the host's drift cancels), 16
     /// actors, cpu profile, alternated: pipeline efficiency 0.886, 0.887, 0.849 -> 0.983, 0.990,
-    /// 0.928, 0.951 (1.09-1.12x); 100 ms gave 0.995 once (notes/issues.md, session 16). Launches
-    /// timed minutes apart (sessions 5 and 15) could not tell this from the host's drift.
+    /// 0.928, 0.951 (1.09-1.12x); 100 ms gave 0.995 once (notes/performance.md). Launches timed
+    /// minutes apart could not tell this from the host's drift.
     pub slice_ms: u32,
 }
 
