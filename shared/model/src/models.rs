@@ -77,16 +77,6 @@ pub struct Encoding {
 }
 
 impl Encoding {
-    /// Another handle on the same tensors (an actor keeps the encodings of its last frames).
-    pub fn shallow_clone(&self) -> Encoding {
-        Encoding {
-            frame: self.frame.shallow_clone(),
-            wm: self.wm.as_ref().map(Tensor::shallow_clone),
-            wm_top: self.wm_top.as_ref().map(Tensor::shallow_clone),
-            sm: self.sm.shallow_clone(),
-        }
-    }
-
     /// Row `i` as an encoding of one frame (B = 1); shares storage.
     pub fn row(&self, i: i64) -> Encoding {
         Encoding {

@@ -19,7 +19,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::attribute::{AttributeSpecifier, AttributeVerifier};
+use iceoryx2::service::attribute::AttributeVerifier;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::Config;
@@ -234,14 +234,12 @@ impl Transport {
 
         // The layout the payloads follow is stored with the service; an opener with another layout
         // fails with IncompatibleAttributes rather than exchanging slices it would refuse.
-        let mut spec = AttributeSpecifier::new();
+        // open_or_create defines the required attributes when it creates the service.
         let mut verify = AttributeVerifier::new();
         for (key, value) in attributes(config) {
             let (k, v) = (key.try_into().expect("short key"), value.as_str().try_into().expect("short value"));
-            spec = spec.define(&k, &v).expect("few attributes");
             verify = verify.require(&k, &v).expect("few attributes");
         }
-        let _ = spec; // open_or_create defines the required attributes when it creates the service
 
         let svc_err = |service: &str, e: &dyn std::fmt::Debug| TransportError::Service {
             service: format!("{prefix}/{service}"),
