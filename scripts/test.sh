@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Run the whole test suite: set up what is missing (scripts/setup.sh), check the format
-# (cargo fmt), then test every crate of the workspace in release mode (the same build the binaries use, so nothing is compiled twice), then
-# the tests that need root when run as root, then the Python module's tests (pytest,
-# shared/gym/tests). Set-up here includes headless Chromium, in which a test opens the live page.
+# (cargo fmt) and the lints (cargo clippy -D warnings), then test every crate of the workspace in
+# release mode (the same build the binaries use, so nothing is compiled twice), then the tests
+# that need root when run as root, then the Python module's tests (pytest, shared/gym/tests).
+# Set-up here includes headless Chromium, in which a test opens the live page.
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p playroom-protocol config` (then the
 # Python tests are left out: run them with `.venv/bin/python -m pytest shared/gym/tests`).
 # The last line sums every test binary's result ("N passed, M failed"), since cargo's own last
@@ -17,6 +18,7 @@ log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
 format=ok
+lints=ok
 if [ "$#" = 0 ]; then
   # One format (rustfmt.toml): a tree cargo fmt would rewrite fails the suite, after the tests run.
   echo "==> cargo fmt --all --check"
@@ -25,6 +27,14 @@ if [ "$#" = 0 ]; then
   elif ! differ="$(cargo fmt --all -- --check -l 2>&1)"; then
     echo "test.sh: these files differ from rustfmt's output (run cargo fmt --all):" >&2
     echo "$differ" | sed 's/^/  /' >&2; format=differs; status=1
+  fi
+  # Lints as errors, every crate and target (a check of the dependencies of its own: a few minutes
+  # on a cold machine).
+  echo "==> cargo clippy --release --workspace --all-targets -- -D warnings"
+  if ! cargo clippy --version >/dev/null 2>&1; then
+    echo "test.sh: clippy is not installed (rustup component add clippy)" >&2; lints=missing; status=1
+  elif ! cargo clippy --release --workspace --all-targets --quiet -- -D warnings; then
+    lints=fail; status=1
   fi
 fi
 cargo test --release --workspace "$@" 2>&1 | tee "$log" || status=$?
@@ -43,4 +53,5 @@ fi
 awk '/^test result:/ || / passed| failed| error/ && / in [0-9.]+s/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^(failed|errors?)/) f += $i } }
      END { printf "%d passed, %d failed\n", p, f }' "$log"
 [ "$format" = ok ] || echo "format check: $format"
+[ "$lints" = ok ] || echo "clippy: $lints"
 exit "$status"

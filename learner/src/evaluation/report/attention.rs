@@ -74,8 +74,8 @@ pub fn twin_share(twin: &[Point]) -> Option<f64> {
 
 /// Attention of a curious run against its twin's mean share (module docs).
 pub fn against_twin(points: &[Point], twin_share: f64) -> Option<TwinAttention> {
-    // A twin that never played gives no scale: 3 x 0 would call any window attention.
-    if !(twin_share > 0.0) {
+    // A twin that never played gives no scale: 3 x 0 would call any window attention (NaN: none).
+    if twin_share.is_nan() || twin_share <= 0.0 {
         return None;
     }
     let means = window_means(points);
