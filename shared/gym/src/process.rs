@@ -269,6 +269,7 @@ impl ProcessShare {
 impl Drop for ProcessShare {
     fn drop(&mut self) {
         raise(self.region.word(STOP), 1);
+        raise(self.region.word(POSTED), self.posted.wrapping_add(1)); // wakes it now, not in 50 ms
         let deadline = Instant::now() + Duration::from_secs(5);
         while Instant::now() < deadline {
             if let Ok(Some(_)) = self.child.try_wait() {
