@@ -279,7 +279,10 @@ impl Rooms {
         }
         let spread = if processes {
             let python: String = py.import("sys")?.getattr("executable")?.extract()?;
-            Spread::Processes { python, config: config.to_string(), overrides }
+            // The folder that holds this package (`playroom/_room*.so` -> its grandparent).
+            let module: String = py.import("playroom._room")?.getattr("__file__")?.extract()?;
+            let package_dir = Path::new(&module).parent().and_then(Path::parent).map(|d| d.display().to_string()).unwrap_or_default();
+            Spread::Processes { python, package_dir, config: config.to_string(), overrides }
         } else {
             Spread::Threads
         };

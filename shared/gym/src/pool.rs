@@ -30,9 +30,11 @@ use crate::process::{self, Layout, ProcessShare};
 /// Where the shares run.
 pub enum Spread {
     Threads,
-    /// Worker processes started with `python`, building their rooms from `config` + `overrides`.
+    /// Worker processes started with `python` (importing `playroom` from `package_dir`), building
+    /// their rooms from `config` + `overrides`.
     Processes {
         python: String,
+        package_dir: String,
         config: String,
         overrides: Vec<String>,
     },
@@ -168,6 +170,7 @@ impl Pool {
                                 (k..seeds.len()).step_by(shares).map(|i| build(&config, seeds[i]).map(|r| (i, r))).collect();
                             let ok = mine.as_ref().ok().cloned();
                             let _ = built.send(mine);
+                            drop(built); // so a builder that panics leaves the caller's recv an error
                             if let Some(mine) = ok {
                                 work(&mine, &theirs, spin);
                             }
@@ -184,17 +187,22 @@ impl Pool {
                     }
                 }
             }
-            Spread::Processes { python, config: path, overrides } => {
+            Spread::Processes { python, package_dir, config: path, overrides } => {
                 let dim = protocol::wire::ActionLayout::new(config.playroom.n_objects).dim();
                 let frame = config.playroom.image_height as usize * config.playroom.image_width as usize * 3;
+                // All started before any is waited for: they build their rooms side by side.
                 for k in 0..shares {
                     let mine: Vec<u64> = (k..n).step_by(shares).map(|i| seeds[i]).collect();
                     let layout = Layout { rooms: mine.len(), dim, frame };
-                    let share = ProcessShare::spawn(&python, &path, &overrides, &mine, layout, spin).map_err(PoolError::Worker)?;
+                    let share =
+                        ProcessShare::start(&python, &package_dir, &path, &overrides, &mine, layout, spin).map_err(PoolError::Worker)?;
                     for (slot, i) in (k..n).step_by(shares).enumerate() {
                         places[i] = Some(Place::Away { share: pool.processes.len(), slot });
                     }
                     pool.processes.push(share);
+                }
+                for p in &mut pool.processes {
+                    p.ready().map_err(PoolError::Worker)?;
                 }
             }
         }
@@ -246,8 +254,16 @@ impl Pool {
                 results[i] = r;
             }
         }
+        // Every worker is waited for even after one died, so none is still writing its slots
+        // when the caller gets control back.
+        let mut dead = None;
         for p in &mut self.processes {
-            p.wait(self.spin).map_err(PoolError::Worker)?;
+            if let Err(why) = p.wait(self.spin) {
+                dead.get_or_insert(why);
+            }
+        }
+        if let Some(why) = dead {
+            return Err(PoolError::Worker(why));
         }
         for (i, place) in self.places.iter().enumerate() {
             if let (Place::Away { share, slot }, true) = (place, mask[i]) {
@@ -307,7 +323,13 @@ impl Pool {
     pub fn frame_into(&self, i: usize, out: &mut [u8]) -> Result<(), PoolError> {
         match self.places[i] {
             Place::Here(ref room) => out.copy_from_slice(room.lock().map_err(|_| PoolError::Broken(i))?.frame()),
-            Place::Away { share, slot } => out.copy_from_slice(self.processes[share].view(slot).2),
+            Place::Away { share, slot } => {
+                let (head, _, frame) = self.processes[share].view(slot);
+                if head.broken != 0 {
+                    return Err(PoolError::Broken(i));
+                }
+                out.copy_from_slice(frame)
+            }
         }
         Ok(())
     }

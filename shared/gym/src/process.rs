@@ -84,17 +84,30 @@ unsafe impl Sync for Region {}
 impl Region {
     fn map(path: &Path, layout: Layout, create: bool) -> std::io::Result<Region> {
         let file = OpenOptions::new().read(true).write(true).create_new(create).open(path)?;
-        if create {
-            file.set_len(layout.bytes() as u64)?;
+        let mapped = (|| {
+            if create {
+                // Reserved, not sparse: a full /dev/shm is an error here, not a SIGBUS at a write.
+                // SAFETY: fallocate on an open file descriptor of ours.
+                let e = unsafe { libc::posix_fallocate(file.as_raw_fd(), 0, layout.bytes() as libc::off_t) };
+                if e != 0 {
+                    return Err(std::io::Error::from_raw_os_error(e));
+                }
+            }
+            // SAFETY: a shared read-write mapping of a file of exactly this size (set by its creator).
+            let base = unsafe {
+                libc::mmap(std::ptr::null_mut(), layout.bytes(), libc::PROT_READ | libc::PROT_WRITE, libc::MAP_SHARED, file.as_raw_fd(), 0)
+            };
+            if base == libc::MAP_FAILED {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(Region { base: base.cast(), layout })
+        })();
+        // Once both sides have it mapped (or on any failure) the name is not needed: unlinked by
+        // whichever side gets here first, so a killed parent leaves nothing in /dev/shm.
+        if !create || mapped.is_err() {
+            let _ = std::fs::remove_file(path);
         }
-        // SAFETY: a shared read-write mapping of a file of exactly this size (set by its creator).
-        let base = unsafe {
-            libc::mmap(std::ptr::null_mut(), layout.bytes(), libc::PROT_READ | libc::PROT_WRITE, libc::MAP_SHARED, file.as_raw_fd(), 0)
-        };
-        if base == libc::MAP_FAILED {
-            return Err(std::io::Error::last_os_error());
-        }
-        Ok(Region { base: base.cast(), layout })
+        mapped
     }
 
     fn word(&self, at: usize) -> &AtomicU32 {
@@ -193,12 +206,15 @@ pub struct ProcessShare {
     region: Region,
     child: Child,
     posted: u32,
+    path: PathBuf,
 }
 
 impl ProcessShare {
-    /// Start a worker with `python` building one room per seed from `config` with `overrides`.
-    pub fn spawn(
+    /// Start a worker with `python` (finding `playroom` in `package_dir`) building one room per
+    /// seed from `config` with `overrides`; `ready` waits until it serves.
+    pub fn start(
         python: &str,
+        package_dir: &str,
         config: &str,
         overrides: &[String],
         seeds: &[u64],
@@ -206,9 +222,13 @@ impl ProcessShare {
         spin: Duration,
     ) -> Result<ProcessShare, String> {
         static NEXT: AtomicU32 = AtomicU32::new(0);
-        let path = PathBuf::from(format!("/dev/shm/playroom-rooms-{}-{}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
+        let name = format!("playroom-rooms-{}-{}-{nanos}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed));
+        let path = PathBuf::from("/dev/shm").join(name);
         let region = Region::map(&path, layout, true).map_err(|e| format!("cannot make {}: {e}", path.display()))?;
-        let code = "import sys, json\nfrom playroom import _room\n_room.serve(sys.argv[1], sys.argv[2], json.loads(sys.argv[3]), json.loads(sys.argv[4]), int(sys.argv[5]))";
+        // The package where the parent found it, first: not a `playroom/` folder in the cwd.
+        let code = "import sys, json\nsys.path.insert(0, sys.argv[6])\nfrom playroom import _room\n\
+                    _room.serve(sys.argv[1], sys.argv[2], json.loads(sys.argv[3]), json.loads(sys.argv[4]), int(sys.argv[5]))";
         let spawned = Command::new(python)
             .args(["-c", code])
             .arg(&path)
@@ -216,21 +236,26 @@ impl ProcessShare {
             .arg(serde_json::to_string(overrides).expect("strings serialise"))
             .arg(serde_json::to_string(seeds).expect("numbers serialise"))
             .arg(spin.as_micros().to_string())
+            .arg(package_dir)
             .spawn();
-        let mut share = match spawned {
-            Ok(child) => ProcessShare { region, child, posted: 0 },
+        match spawned {
+            Ok(child) => Ok(ProcessShare { region, child, posted: 0, path }),
             Err(e) => {
                 let _ = std::fs::remove_file(&path);
-                return Err(format!("cannot start a room worker ({python}): {e}"));
+                Err(format!("cannot start a room worker ({python}): {e}"))
             }
-        };
-        let child = &mut share.child;
-        let ready = wait_on(share.region.word(STATE), Duration::ZERO, |s| s != 0, || child.try_wait().map_or(true, |s| s.is_some()));
-        let _ = std::fs::remove_file(&path); // mapped by both, or never to be
-        match share.region.word(STATE).load(Ordering::Acquire) {
-            1 if ready => Ok(share),
-            2 => Err(share.region.message()),
-            _ => Err(format!("a room worker exited before it served ({:?})", share.child.try_wait())),
+        }
+    }
+
+    /// Wait until the worker serves its rooms, or say why it will not.
+    pub fn ready(&mut self) -> Result<(), String> {
+        let child = &mut self.child;
+        let serving = wait_on(self.region.word(STATE), Duration::ZERO, |s| s != 0, || child.try_wait().map_or(true, |s| s.is_some()));
+        let _ = std::fs::remove_file(&self.path); // the worker unlinks it once mapped; this covers one that never did
+        match self.region.word(STATE).load(Ordering::Acquire) {
+            1 if serving => Ok(()),
+            2 => Err(self.region.message()),
+            _ => Err(format!("a room worker exited before it served ({:?}; its error is on stderr above)", self.child.try_wait())),
         }
     }
 
