@@ -12,6 +12,9 @@ our actors step (`shared/room`), through the native module `playroom._room`.
   positions, the play state) and the action as it acted (`masked_action`). Distances, centroids
   and positions are the room's float32 values widened to Python floats (0.1 reads
   0.10000000149011612), as numpy's float32 would give them.
+- Where the rooms run: in worker processes by default (`workers="processes"`, drawing with the
+  profile's renderer), or in this process (`workers="threads"`, drawing with lavapipe); the frames
+  are the same bytes either way. A worker that dies is a RuntimeError; `close()` stops them.
 """
 
 import json
